@@ -1,0 +1,236 @@
+"""Dynamics of a closed-chain mechanism in its active joints, computed from MultibodyPlant.
+
+Paper section 2, done generally. The mechanism is cut into an open chain with coordinates
+``q_O`` (the plant's generalized positions; here revolute joints, so ``v_O = qdot_O``), split into
+active (actuated) joints ``q_a`` and passive joints ``q_p``. Each loop closure is
+``H(q_O) = p_P(q_O) - p_Q(q_O) = 0`` (the two points of a ball constraint). Then
+
+* ``Psi = dq_O/dq_a``: identity rows at the active joints, ``J = -(dH/dq_p)^+ dH/dq_a`` at the
+  passive ones (least squares, so spatial mechanisms with redundant rows work too);
+* ``Ma = Psi^T M_O Psi``;
+* ``Ca(q, v) w = Psi^T M_O Psidot(v) w + Psi^T C_O(q, Psi v) Psi w``, where ``C_O(q, v) w`` is the
+  Christoffel-form Coriolis matrix of the open chain applied to ``w``. Its bilinear form is
+  symmetric, so it follows from Drake's quadratic bias term by polarisation,
+  ``C_O(v) w = (b(v + w) - b(v - w)) / 4``; likewise ``Hdot_q(v) u`` from the bias acceleration
+  of the constraint points. ``Ma_dot - 2 Ca`` is then skew-symmetric, as the Slotine-Li reference
+  velocity of the controller needs;
+* ``Ga = -Psi^T tau_g`` (Drake's gravity generalized force is on the right-hand side).
+
+The passive coordinates for given active ones come from a closed-form (or numerical) forward
+kinematics supplied by the caller (``passive_positions``).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+
+import numpy as np
+from pydrake.multibody.plant import MultibodyPlant
+from pydrake.multibody.tree import JacobianWrtVariable, JointIndex
+
+from .mechanism import LoopClosure
+
+
+class ActiveJointDynamics:
+    """Ma, Ca, Ga of a closed chain in its active joints, from an open-chain MultibodyPlant.
+
+    Args:
+        plant: finalized open-chain plant (no constraints), one DoF per joint (q = v).
+        loop_closures: the ball constraints that close the loops.
+        active_joints: names of the actuated joints, in the order of ``q_a``.
+        passive_positions: ``q_a -> q_p``, the passive joint positions of the closed chain,
+            in the order of the plant's remaining positions.
+        context: plant context holding the parameters (e.g. the nominal model's inertias);
+            a default context when omitted.
+    """
+
+    def __init__(
+        self,
+        plant: MultibodyPlant,
+        loop_closures: Sequence[LoopClosure],
+        active_joints: Sequence[str],
+        passive_positions: Callable[[np.ndarray], np.ndarray],
+        *,
+        context=None,
+    ):
+        if plant.num_positions() != plant.num_velocities():
+            raise ValueError("ActiveJointDynamics needs q = v (revolute or prismatic joints only)")
+        if not loop_closures:
+            raise ValueError("ActiveJointDynamics needs at least one loop closure")
+        self.plant = plant
+        self.context = context if context is not None else plant.CreateDefaultContext()
+        n = plant.num_positions()
+        self.active_index = np.array(
+            [plant.GetJointByName(name).position_start() for name in active_joints]
+        )
+        self.passive_index = np.array([i for i in range(n) if i not in set(self.active_index)])
+        self.num_active = len(self.active_index)
+        self._passive_positions = passive_positions
+        world = plant.world_frame()
+        self._points = [
+            (
+                plant.GetBodyByName(c.body_A).body_frame(),
+                np.array(c.p_AP, dtype=float).reshape(3, 1),
+                plant.GetBodyByName(c.body_B).body_frame(),
+                np.array(c.p_BQ, dtype=float).reshape(3, 1),
+            )
+            for c in loop_closures
+        ]
+        self._world = world
+        self._B = plant.MakeActuationMatrix()
+        self._damping = np.zeros(n)
+        for k in range(plant.num_joints()):
+            joint = plant.get_joint(JointIndex(k))
+            if joint.num_velocities() == 1:
+                self._damping[joint.velocity_start()] = joint.default_damping_vector()[0]
+
+    # ------------------------------------------------------------------ configuration
+    def full_positions(self, q_a) -> np.ndarray:
+        """Open-chain positions q_O of the closed chain at active positions ``q_a``."""
+        q = np.empty(self.plant.num_positions())
+        q[self.active_index] = q_a
+        q[self.passive_index] = self._passive_positions(np.asarray(q_a, dtype=float))
+        return q
+
+    def set_positions(self, q_a) -> np.ndarray:
+        q_O = self.full_positions(q_a)
+        self.plant.SetPositions(self.context, q_O)
+        return q_O
+
+    # ------------------------------------------------------------------ constraint terms
+    def constraint_jacobian(self) -> np.ndarray:
+        """dH/dq_O at the context's positions, (3 * num_loops) x n."""
+        rows = []
+        for frame_A, p_AP, frame_B, p_BQ in self._points:
+            J_P = self.plant.CalcJacobianTranslationalVelocity(
+                self.context, JacobianWrtVariable.kV, frame_A, p_AP, self._world, self._world
+            )
+            J_Q = self.plant.CalcJacobianTranslationalVelocity(
+                self.context, JacobianWrtVariable.kV, frame_B, p_BQ, self._world, self._world
+            )
+            rows.append(J_P - J_Q)
+        return np.vstack(rows)
+
+    def loop_closure_error(self, q_O) -> np.ndarray:
+        """H(q_O), m: the separation of each ball constraint's two points (3 per loop)."""
+        self.plant.SetPositions(self.context, q_O)
+        errors = []
+        for frame_A, p_AP, frame_B, p_BQ in self._points:
+            p_P = self.plant.CalcPointsPositions(self.context, frame_A, p_AP, self._world)
+            p_Q = self.plant.CalcPointsPositions(self.context, frame_B, p_BQ, self._world)
+            errors.append((p_P - p_Q).ravel())
+        return np.concatenate(errors)
+
+    def _constraint_bias(self, v_O) -> np.ndarray:
+        """Jdot_H(q, v) v: the constraint's bias acceleration, at velocity ``v_O``."""
+        self.plant.SetVelocities(self.context, v_O)
+        out = []
+        for frame_A, p_AP, frame_B, p_BQ in self._points:
+            a_P = self.plant.CalcBiasTranslationalAcceleration(
+                self.context, JacobianWrtVariable.kV, frame_A, p_AP, self._world, self._world
+            )
+            a_Q = self.plant.CalcBiasTranslationalAcceleration(
+                self.context, JacobianWrtVariable.kV, frame_B, p_BQ, self._world, self._world
+            )
+            out.append((a_P - a_Q).ravel())
+        return np.concatenate(out)
+
+    def _bias_terms(self, v_O) -> tuple[np.ndarray, np.ndarray]:
+        """(b(v), Jdot_H v) = (C_O(v) v, constraint bias acceleration) at velocity ``v_O``."""
+        a = self._constraint_bias(v_O)
+        return self.plant.CalcBiasTerm(self.context), a
+
+    # ------------------------------------------------------------------ main quantities
+    def psi(self, q_a) -> np.ndarray:
+        """Psi = dq_O/dq_a at ``q_a`` (n x num_active); sets the context's positions."""
+        self.set_positions(q_a)
+        return self._psi_here()
+
+    def _psi_here(self) -> np.ndarray:
+        G = self.constraint_jacobian()
+        H_a, H_p = G[:, self.active_index], G[:, self.passive_index]
+        J = -np.linalg.lstsq(H_p, H_a, rcond=None)[0]
+        psi = np.zeros((self.plant.num_positions(), self.num_active))
+        psi[self.active_index] = np.eye(self.num_active)
+        psi[self.passive_index] = J
+        self._H_p = H_p
+        return psi
+
+    def terms(self, q_a, v_a, w_list: Sequence[np.ndarray] = ()) -> dict:
+        """Everything at one state: Psi, M_O, Ma, Ga, ``Ca v_a`` and ``Ca w`` for each w.
+
+        Returns a dict with keys ``psi``, ``M_O``, ``Ma``, ``Ga``, ``Ca_v`` (= Ca(q, v) v) and
+        ``Ca_w`` (list, Ca(q, v) w for each w in ``w_list``).
+        """
+        q_a = np.asarray(q_a, dtype=float)
+        v_a = np.asarray(v_a, dtype=float)
+        self.set_positions(q_a)
+        psi = self._psi_here()
+        H_p = self._H_p
+        M_O = self.plant.CalcMassMatrix(self.context)
+        v_O = psi @ v_a
+        tau_g = self.plant.CalcGravityGeneralizedForces(self.context)
+        n = self.plant.num_positions()
+
+        def psidot(hdot_u):  # Psidot w given Hdot_q(v) Psi w
+            out = np.zeros(n)
+            out[self.passive_index] = -np.linalg.lstsq(H_p, hdot_u, rcond=None)[0]
+            return out
+
+        b, a = self._bias_terms(v_O)
+        Ca_v = psi.T @ (M_O @ psidot(a) + b)
+        Ca_w = []
+        for w in w_list:
+            u = psi @ np.asarray(w, dtype=float)
+            b_plus, a_plus = self._bias_terms(v_O + u)
+            b_minus, a_minus = self._bias_terms(v_O - u)
+            C_u = 0.25 * (b_plus - b_minus)
+            hdot_u = 0.25 * (a_plus - a_minus)
+            Ca_w.append(psi.T @ (M_O @ psidot(hdot_u) + C_u))
+        return {
+            "psi": psi,
+            "M_O": M_O,
+            "Ma": psi.T @ M_O @ psi,
+            "Ga": -psi.T @ tau_g,
+            "Ca_v": Ca_v,
+            "Ca_w": Ca_w,
+            "v_O": v_O,
+        }
+
+    def mass_matrix(self, q_a) -> np.ndarray:
+        """Ma(q_a) = Psi^T M_O Psi."""
+        psi = self.psi(q_a)
+        return psi.T @ self.plant.CalcMassMatrix(self.context) @ psi
+
+    def coriolis_matrix(self, q_a, v_a) -> np.ndarray:
+        """Ca(q_a, v_a) as a matrix (its columns are Ca e_k)."""
+        basis = np.eye(self.num_active)
+        return np.column_stack(self.terms(q_a, v_a, list(basis))["Ca_w"])
+
+    def active_dynamics(self, q_a, v_a) -> tuple[np.ndarray, np.ndarray]:
+        """(Ma, Ca) at the state (q_a, v_a)."""
+        t = self.terms(q_a, v_a, list(np.eye(self.num_active)))
+        return t["Ma"], np.column_stack(t["Ca_w"])
+
+    def inverse_dynamics(self, q_a, v_a, vdot_ref, v_ref) -> np.ndarray:
+        """Ma(q) vdot_ref + Ca(q, v) v_ref + Ga(q): the model torque of the controllers."""
+        t = self.terms(q_a, v_a, [v_ref])
+        return t["Ma"] @ np.asarray(vdot_ref, dtype=float) + t["Ca_w"][0] + t["Ga"]
+
+    def forward_dynamics(self, q_a, v_a, u, generalized_force=None) -> np.ndarray:
+        """vdot_a of the closed chain under actuation ``u`` and open-chain forces.
+
+        ``Ma vdot_a = Psi^T (B u + Q_O - d v_O) - Ca v_a - Ga`` with ``B`` the actuation matrix,
+        ``Q_O`` the applied generalized force of the open chain and ``d`` the joint damping.
+        """
+        t = self.terms(q_a, v_a)
+        tau_O = self._B @ np.asarray(u, dtype=float) - self._damping * t["v_O"]
+        if generalized_force is not None:
+            tau_O = tau_O + np.asarray(generalized_force, dtype=float)
+        rhs = t["psi"].T @ tau_O - t["Ca_v"] - t["Ga"]
+        return np.linalg.solve(t["Ma"], rhs)
+
+    def kinetic_energy(self, q_a, v_a) -> float:
+        M = self.mass_matrix(q_a)
+        v_a = np.asarray(v_a, dtype=float)
+        return 0.5 * float(v_a @ M @ v_a)

@@ -1,0 +1,135 @@
+"""The five-bar parallel manipulator: model, kinematics and active-joint dynamics in one object.
+
+``FiveBar`` reads everything from the URDF (link lengths from the joint frames and the ball
+constraint, inertias from the links), so ``models/fivebar.urdf`` is the single source of the
+model's numbers. The nominal model of the controllers is the same URDF with every COM distance
+scaled in code (``FiveBar.paper(com_scale=0.9)``).
+
+Plant coordinates (the URDF's joints): ``q_O = [a1, p1, a2, p2]`` in the plant's position order,
+where ``a_i`` are the active angles and ``p_i = theta_pi - theta_ai`` the relative elbow angles.
+Use :attr:`FiveBar.position_index` rather than assuming the order.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from .dynamics import ActiveJointDynamics
+from .kinematics import DEFAULT_MIN_MARGIN, FiveBarGeometry, FiveBarKinematics
+from .mechanism import fivebar_urdf, make_open_chain_plant, read_loop_closures, scale_com_distances
+
+ACTIVE_JOINTS = ("a1", "a2")
+PASSIVE_JOINTS = ("p1", "p2")
+
+
+def geometry_from_plant(plant, closures) -> FiveBarGeometry:
+    """Link lengths of the five-bar from its joint frames and its loop closure."""
+
+    def offset(joint_name):
+        joint = plant.GetJointByName(joint_name)
+        return joint.frame_on_parent().GetFixedPoseInBodyFrame().translation()
+
+    if len(closures) != 1:
+        raise ValueError(f"a five-bar has one loop closure, the URDF has {len(closures)}")
+    closure = closures[0]
+    return FiveBarGeometry(
+        l0=float(np.linalg.norm(offset("a2") - offset("a1"))),
+        l11=float(np.linalg.norm(offset("p1"))),
+        l12=float(np.linalg.norm(closure.p_AP)),
+        l21=float(np.linalg.norm(offset("p2"))),
+        l22=float(np.linalg.norm(closure.p_BQ)),
+    )
+
+
+class FiveBar:
+    """Five-bar model: closed-form kinematics plus general (MultibodyPlant) dynamics."""
+
+    def __init__(
+        self,
+        urdf_path: str | Path | None = None,
+        *,
+        com_scale: float = 1.0,
+        min_margin: float = DEFAULT_MIN_MARGIN,
+    ):
+        self.urdf_path = Path(urdf_path) if urdf_path is not None else fivebar_urdf()
+        self.com_scale = float(com_scale)
+        self.plant = make_open_chain_plant(self.urdf_path)
+        self.loop_closures = read_loop_closures(self.urdf_path)
+        self.geometry = geometry_from_plant(self.plant, self.loop_closures)
+        self.kinematics = FiveBarKinematics(self.geometry, min_margin=min_margin)
+        context = self.plant.CreateDefaultContext()
+        if com_scale != 1.0:
+            scale_com_distances(self.plant, context, com_scale)
+        self.position_index = {
+            name: self.plant.GetJointByName(name).position_start()
+            for name in ACTIVE_JOINTS + PASSIVE_JOINTS
+        }
+        self.active_index = np.array([self.position_index[n] for n in ACTIVE_JOINTS])
+        self.passive_index = np.array([self.position_index[n] for n in PASSIVE_JOINTS])
+        self.dynamics = ActiveJointDynamics(
+            self.plant,
+            self.loop_closures,
+            ACTIVE_JOINTS,
+            self.passive_relative_angles,
+            context=context,
+        )
+        if not np.array_equal(self.dynamics.passive_index, np.sort(self.passive_index)):
+            raise ValueError("unexpected joint layout in the five-bar URDF")
+
+    @classmethod
+    def paper(cls, com_scale: float = 1.0, **kwargs) -> FiveBar:
+        """The paper's five-bar from the packaged URDF; ``com_scale=0.9`` is the nominal model."""
+        return cls(com_scale=com_scale, **kwargs)
+
+    @property
+    def num_positions(self) -> int:
+        return self.plant.num_positions()
+
+    # ------------------------------------------------------------------ kinematics
+    def inverse_kinematics(self, p) -> np.ndarray:
+        """Active angles (rad) for the end-effector point ``p`` (m)."""
+        return self.kinematics.inverse_kinematics(p)
+
+    def forward_kinematics(self, q_a) -> np.ndarray:
+        """End-effector point (m) for the active angles ``q_a`` (rad)."""
+        return self.kinematics.forward_kinematics(q_a)
+
+    def passive_relative_angles(self, q_a) -> np.ndarray:
+        """Relative elbow angles (p1, p2) of the closed chain, ordered as the plant's positions."""
+        _, theta_p = self.kinematics.forward_kinematics_full(q_a)
+        rel = theta_p - np.asarray(q_a, dtype=float)
+        order = np.argsort(self.passive_index)
+        return rel[order]
+
+    def plant_positions(self, q_a) -> np.ndarray:
+        """Full plant configuration q_O (URDF joint angles) of the closed chain at ``q_a``."""
+        return self.dynamics.full_positions(q_a)
+
+    def plant_positions_for_point(self, p) -> np.ndarray:
+        """Full plant configuration q_O for the end-effector point ``p`` (m)."""
+        return self.plant_positions(self.inverse_kinematics(p))
+
+    def plant_velocities(self, q_a, v_a) -> np.ndarray:
+        """Full plant velocity v_O = Psi v_a of the closed chain."""
+        return self.dynamics.psi(q_a) @ np.asarray(v_a, dtype=float)
+
+    def end_effector(self, q_O) -> np.ndarray:
+        """End-effector point (m) from a plant configuration (through chain 1)."""
+        q_O = np.asarray(q_O, dtype=float)
+        g = self.geometry
+        a1 = q_O[self.position_index["a1"]]
+        p1 = a1 + q_O[self.position_index["p1"]]
+        return np.array(
+            [g.l11 * np.cos(a1) + g.l12 * np.cos(p1), g.l11 * np.sin(a1) + g.l12 * np.sin(p1)]
+        )
+
+    def loop_closure_error(self, q_O) -> float:
+        """Distance (m) between the two tips that the ball constraint joins."""
+        return float(np.linalg.norm(self.dynamics.loop_closure_error(q_O)))
+
+    # ------------------------------------------------------------------ dynamics
+    def active_dynamics(self, q_a, v_a) -> tuple[np.ndarray, np.ndarray]:
+        """(Ma, Ca) at (q_a, v_a), from the open-chain MultibodyPlant."""
+        return self.dynamics.active_dynamics(q_a, v_a)
