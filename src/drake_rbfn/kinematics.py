@@ -48,7 +48,9 @@ class FiveBarGeometry:
         for name in ("l0", "l11", "l12", "l21", "l22"):
             value = getattr(self, name)
             if not (np.isfinite(value) and value > 0):
-                raise ValueError(f"FiveBarGeometry.{name} = {value!r}: expected a finite length > 0 m")
+                raise ValueError(
+                    f"FiveBarGeometry.{name} = {value!r}: expected a finite length > 0 m"
+                )
 
     @property
     def A1(self) -> np.ndarray:
@@ -136,7 +138,8 @@ class FiveBarKinematics:
         E = _as_vector2(p, "end-effector point p")
         what = f"end-effector point p = ({E[0]:.6g}, {E[1]:.6g}) m"
         angles = []
-        for A, l1, l2, sign, chain in ((g.A1, g.l11, g.l12, +1.0, 1), (g.A2, g.l21, g.l22, -1.0, 2)):
+        chains = ((g.A1, g.l11, g.l12, +1.0, 1), (g.A2, g.l21, g.l22, -1.0, 2))
+        for A, l1, l2, sign, chain in chains:
             d_vec = E - A
             d = float(np.hypot(*d_vec))
             if d >= l1 + l2 or d <= abs(l1 - l2):

@@ -1,0 +1,188 @@
+"""The two plants of the five-bar and their consistent initial state.
+
+* ``"sap"``: the reference plant, a discrete MultibodyPlant (SAP) of ``models/fivebar.urdf``
+  with the loop closed by the URDF's ball constraint. Drake supports constraints only in
+  discrete SAP plants. The simulator's error-controlled integrator integrates the
+  controllers' continuous states between the plant's steps.
+* ``"reduced"``: :class:`~drake_rbfn.systems.reduced_plant.ReducedPlant`, the exact reduced
+  closed-chain dynamics in (q_a, v_a), continuous; an independent cross-check of the SAP plant
+  and a fully error-controlled alternative.
+
+Both get the same :class:`JointFriction` and :class:`StepDisturbance` through their
+``applied_generalized_force`` input, and expose the same ``state`` and ``actuation`` ports.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import Adder
+
+from .fivebar import ACTIVE_JOINTS, FiveBar
+from .mechanism import make_discrete_plant
+from .systems.disturbance import StepDisturbance
+from .systems.joint_friction import JointFriction
+from .systems.reduced_plant import ReducedPlant
+
+PLANT_KINDS = ("sap", "reduced")
+LOOP_CLOSURE_TOLERANCE_M = 1e-9
+"""Largest loop-closure error (m) accepted in an initial state (IK gives ~1e-16)."""
+
+
+@dataclass
+class FrictionConfig:
+    """Joint friction on the active joints, f = Fc tanh(v / eps) + Fv v."""
+
+    coulomb_Nm: float = 0.3  # Fc, N m
+    viscous_Nms: float = 2.2  # Fv, N m s/rad
+    # tanh width, rad/s. SCENARIO.md allows eps <= 1e-3; an explicit 1 ms step of the
+    # discrete plant is stable only for eps > ~7.5e-3 (see JointFriction), so the default is
+    # 0.02 rad/s, where the stick-regime update decays monotonically. Velocities on the paper's
+    # paths are O(1) rad/s, so the width matters only at velocity reversals.
+    sign_width_rad_s: float = 0.02
+
+
+@dataclass
+class DisturbanceConfig:
+    """Step disturbance d_a(t) = magnitude for t >= start_time (stays on)."""
+
+    magnitude_Nm: list[float] = field(default_factory=lambda: [1.0, 1.0])  # N m per active joint
+    start_time_s: float = 2.5  # s
+
+
+@dataclass
+class PlantHandles:
+    """The plant added to a builder, with the ports every diagram needs."""
+
+    kind: str
+    plant: object  # MultibodyPlant or ReducedPlant
+    scene_graph: object | None
+    friction: JointFriction
+    disturbance: StepDisturbance
+    state_port: object
+    actuation_port: object
+    num_positions: int
+    active_index: np.ndarray
+
+    def set_initial_state(self, root_context, q_O, v_O) -> None:
+        """Write the plant state (MultibodyPlant layout) into the diagram's ``root_context``."""
+        context = self.plant.GetMyMutableContextFromRoot(root_context)
+        if self.kind == "sap":
+            self.plant.SetPositionsAndVelocities(context, np.concatenate([q_O, v_O]))
+        else:
+            self.plant.set_active_state(context, q_O[self.active_index], v_O[self.active_index])
+
+
+def add_plant(
+    builder: DiagramBuilder,
+    bar: FiveBar,
+    *,
+    kind: str = "sap",
+    time_step_s: float = 1e-3,
+    friction: FrictionConfig | None = None,
+    disturbance: DisturbanceConfig | None = None,
+) -> PlantHandles:
+    """Add the plant ``kind`` with its friction and disturbance to ``builder``.
+
+    ``bar`` supplies the (true) model; for the reduced plant it is the dynamics model itself.
+    """
+    if kind not in PLANT_KINDS:
+        raise ValueError(f"plant kind = {kind!r}: expected one of {', '.join(PLANT_KINDS)}")
+    friction = friction or FrictionConfig()
+    disturbance = disturbance or DisturbanceConfig()
+    n = bar.num_positions
+    scene_graph = None
+    if kind == "sap":
+        plant, scene_graph = make_discrete_plant(builder, bar.urdf_path, time_step_s=time_step_s)
+        active_index = np.array(
+            [plant.GetJointByName(j).velocity_start() for j in ACTIVE_JOINTS]
+        )
+    else:
+        plant = builder.AddNamedSystem("plant", ReducedPlant(bar))
+        active_index = bar.active_index
+    f_sys = builder.AddNamedSystem(
+        "joint_friction",
+        JointFriction(
+            num_positions=n,
+            active_velocity_index=active_index,
+            coulomb_Nm=friction.coulomb_Nm,
+            viscous_Nms=friction.viscous_Nms,
+            sign_width_rad_s=friction.sign_width_rad_s,
+        ),
+    )
+    d_sys = builder.AddNamedSystem(
+        "disturbance",
+        StepDisturbance(
+            num_positions=n,
+            active_velocity_index=active_index,
+            magnitude_Nm=disturbance.magnitude_Nm,
+            start_time_s=disturbance.start_time_s,
+        ),
+    )
+    total = builder.AddNamedSystem("external_forces", Adder(2, n))
+    state_port = plant.GetOutputPort("state")
+    builder.Connect(state_port, f_sys.get_input_port())
+    builder.Connect(f_sys.get_output_port(), total.get_input_port(0))
+    builder.Connect(d_sys.get_output_port(), total.get_input_port(1))
+    builder.Connect(total.get_output_port(), plant.GetInputPort("applied_generalized_force"))
+    return PlantHandles(
+        kind=kind,
+        plant=plant,
+        scene_graph=scene_graph,
+        friction=f_sys,
+        disturbance=d_sys,
+        state_port=state_port,
+        actuation_port=plant.GetInputPort("actuation"),
+        num_positions=n,
+        active_index=np.asarray(active_index),
+    )
+
+
+def initial_state(bar: FiveBar, p0) -> tuple[np.ndarray, np.ndarray]:
+    """Plant state (q_O, v_O) at rest with the end-effector at ``p0`` (m); loop closed exactly."""
+    q_O = bar.plant_positions_for_point(p0)
+    v_O = np.zeros_like(q_O)
+    check_initial_state(bar, q_O, v_O)
+    return q_O, v_O
+
+
+def check_initial_state(
+    bar: FiveBar, q_O, v_O, *, tolerance_m: float = LOOP_CLOSURE_TOLERANCE_M
+) -> None:
+    """Reject a plant state that violates the loop closure or lies near a singularity.
+
+    SAP would snap an open loop shut violently (or leave it open, if far); a singular start
+    has no well-defined passive motion. Raises ``ValueError`` naming the state and the reason.
+    """
+    q_O = np.asarray(q_O, dtype=float)
+    v_O = np.asarray(v_O, dtype=float)
+    n = bar.num_positions
+    if q_O.shape != (n,) or v_O.shape != (n,):
+        raise ValueError(f"initial state: q {q_O.shape}, v {v_O.shape}; expected ({n},) each")
+    if not (np.all(np.isfinite(q_O)) and np.all(np.isfinite(v_O))):
+        raise ValueError(f"initial state q = {q_O.tolist()}, v = {v_O.tolist()}: not finite")
+    gap = bar.loop_closure_error(q_O)
+    if gap > tolerance_m:
+        raise ValueError(
+            f"initial state q = {np.round(q_O, 6).tolist()} rad violates the loop closure: "
+            f"the constrained points are {gap:.3g} m apart (tolerance {tolerance_m:g} m); "
+            "build it from an end-effector point with initial_state()"
+        )
+    q_a = q_O[bar.active_index]
+    # Raises for a singular pose or another working mode.
+    q_expected = bar.plant_positions(q_a)
+    if not np.allclose(q_expected, q_O, atol=1e-6):
+        raise ValueError(
+            f"initial state q = {np.round(q_O, 6).tolist()} rad is not the elbows-out "
+            f"assembly of its active angles (expected {np.round(q_expected, 6).tolist()})"
+        )
+    bar.dynamics.plant.SetPositions(bar.dynamics.context, q_O)
+    G = bar.dynamics.constraint_jacobian()
+    vel_gap = float(np.linalg.norm(G @ v_O))
+    if vel_gap > tolerance_m:
+        raise ValueError(
+            f"initial state v = {np.round(v_O, 6).tolist()} rad/s violates the velocity loop "
+            f"closure ({vel_gap:.3g} m/s)"
+        )

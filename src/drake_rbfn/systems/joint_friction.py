@@ -1,0 +1,85 @@
+"""JointFriction: Coulomb plus viscous friction on the active joints, as a generalized force."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+from pydrake.systems.framework import BasicVector, LeafSystem
+
+
+class JointFriction(LeafSystem):
+    """Friction torque ``f_a(v) = Fc tanh(v / eps) + Fv v`` on the active joints.
+
+    .. pydrake_system::
+
+        name: JointFriction
+        input_ports:
+        - state
+        output_ports:
+        - generalized_force
+
+    Ports:
+        state (2n): plant state [q_O (rad); v_O (rad/s)], the MultibodyPlant layout.
+        generalized_force (n): N m, the force *applied* to the plant, ``-f_a`` at the active
+            velocity indices and 0 elsewhere; wire it to ``applied_generalized_force``.
+
+    The sign function is regularised as ``tanh(v / eps)``. The discrete plant applies this
+    input explicitly over a step ``h``; the stick regime is stable only when
+    ``h (Fc / eps) / lambda_min(Ma) < 2`` (monotone below 1). With Fc = 0.3 N m,
+    lambda_min(Ma) ~ 0.02 kg m^2 and h = 1 ms this needs eps > 7.5e-3 rad/s; see
+    :func:`coulomb_width_for_step`. The viscous part (Fv h / lambda_min ~ 0.11) is far from
+    that limit, so it is applied explicitly as well.
+    """
+
+    def __init__(
+        self,
+        *,
+        num_positions: int,
+        active_velocity_index: Sequence[int],
+        coulomb_Nm: float,
+        viscous_Nms: float,
+        sign_width_rad_s: float,
+    ):
+        super().__init__()
+        for name, value in (("coulomb_Nm", coulomb_Nm), ("viscous_Nms", viscous_Nms)):
+            if not (np.isfinite(value) and value >= 0):
+                raise ValueError(f"JointFriction {name} = {value!r}: expected a finite value >= 0")
+        if not (np.isfinite(sign_width_rad_s) and sign_width_rad_s > 0):
+            raise ValueError(
+                f"JointFriction sign_width_rad_s = {sign_width_rad_s!r}: expected a width > 0 rad/s"
+            )
+        self._n = int(num_positions)
+        self._idx = np.asarray(active_velocity_index, dtype=int)
+        self._fc = float(coulomb_Nm)
+        self._fv = float(viscous_Nms)
+        self._eps = float(sign_width_rad_s)
+        self._state = self.DeclareVectorInputPort("state", 2 * self._n)
+        self.DeclareVectorOutputPort(
+            "generalized_force",
+            BasicVector(self._n),
+            self._calc,
+            prerequisites_of_calc={self._state.ticket()},
+        )
+
+    def friction(self, v_a: np.ndarray) -> np.ndarray:
+        """f_a(v_a), N m: the friction torque (resisting, so applied as its negative)."""
+        v_a = np.asarray(v_a, dtype=float)
+        return self._fc * np.tanh(v_a / self._eps) + self._fv * v_a
+
+    def _calc(self, context, output):
+        v = self._state.Eval(context)[self._n :]
+        tau = np.zeros(self._n)
+        tau[self._idx] = -self.friction(v[self._idx])
+        output.SetFromVector(tau)
+
+
+def coulomb_width_for_step(
+    coulomb_Nm: float, time_step_s: float, min_inertia_kgm2: float, gain: float = 1.0
+) -> float:
+    """Smallest tanh width (rad/s) for which an explicit step ``h`` decays monotonically.
+
+    The linearised stick-regime update is ``v+ = (1 - h Fc / (eps lambda)) v``; this returns the
+    eps for which ``h Fc / (eps lambda) = gain`` (``gain < 2`` is stable, ``<= 1`` monotone).
+    """
+    return coulomb_Nm * time_step_s / (gain * min_inertia_kgm2)

@@ -1,0 +1,77 @@
+"""ReducedPlant: the exact closed-chain dynamics in the active coordinates, continuous time."""
+
+from __future__ import annotations
+
+import numpy as np
+from pydrake.systems.framework import BasicVector, LeafSystem
+
+from ..fivebar import FiveBar
+
+
+class ReducedPlant(LeafSystem):
+    """Continuous plant with state (q_a, v_a) and the exact reduced dynamics of the five-bar.
+
+    ``Ma(q) vdot_a = Psi^T (B u + Q_O) - Ca(q, v) v_a - Ga(q)`` from the open-chain
+    MultibodyPlant (:class:`drake_rbfn.dynamics.ActiveJointDynamics`), with the passive joints
+    from the closed-form forward kinematics: the loop closure holds exactly by construction.
+    Its ports have the MultibodyPlant's names and layouts, so either plant can be wired into the
+    same diagram; with it the whole diagram is continuous and fully error-controlled.
+
+    .. pydrake_system::
+
+        name: ReducedPlant
+        input_ports:
+        - actuation
+        - applied_generalized_force
+        output_ports:
+        - state
+
+    Ports:
+        actuation (num_actuators): N m, the motor torques u (MultibodyPlant actuator order).
+        applied_generalized_force (n): N m, open-chain generalized forces Q_O (friction and
+            disturbance); mapped to the active joints by Psi^T. Unconnected means zero.
+        state (2n): [q_O (rad); v_O (rad/s)] in the MultibodyPlant's layout, reconstructed from
+            the continuous state [q_a; v_a] (rad; rad/s).
+    """
+
+    def __init__(self, bar: FiveBar, *, initial_active_state=None):
+        super().__init__()
+        self._bar = bar
+        self._dyn = bar.dynamics
+        n = bar.num_positions
+        na = len(bar.active_index)
+        self._n, self._na = n, na
+        x0 = np.zeros(2 * na) if initial_active_state is None else initial_active_state
+        x0 = np.asarray(x0, dtype=float)
+        if x0.shape != (2 * na,):
+            raise ValueError(
+                f"ReducedPlant initial_active_state has shape {x0.shape}, expected ({2 * na},)"
+            )
+        self.DeclareContinuousState(BasicVector(x0), na, na, 0)
+        self._u = self.DeclareVectorInputPort("actuation", bar.plant.num_actuated_dofs())
+        self._f = self.DeclareVectorInputPort("applied_generalized_force", n)
+        self.DeclareVectorOutputPort(
+            "state",
+            BasicVector(2 * n),
+            self._calc_state,
+            prerequisites_of_calc={self.xc_ticket()},
+        )
+
+    def set_active_state(self, context, q_a, v_a) -> None:
+        """Set (q_a, v_a) in this system's ``context``."""
+        context.SetContinuousState(np.concatenate([q_a, v_a]))
+
+    def _calc_state(self, context, output):
+        x = context.get_continuous_state_vector().CopyToVector()
+        q_a, v_a = x[: self._na], x[self._na :]
+        q_O = self._dyn.full_positions(q_a)
+        v_O = self._dyn.psi(q_a) @ v_a
+        output.SetFromVector(np.concatenate([q_O, v_O]))
+
+    def DoCalcTimeDerivatives(self, context, derivatives):
+        x = context.get_continuous_state_vector().CopyToVector()
+        q_a, v_a = x[: self._na], x[self._na :]
+        u = self._u.Eval(context) if self._u.HasValue(context) else np.zeros(self._u.size())
+        f = self._f.Eval(context) if self._f.HasValue(context) else None
+        vdot = self._dyn.forward_dynamics(q_a, v_a, u, f)
+        derivatives.get_mutable_vector().SetFromVector(np.concatenate([v_a, vdot]))
