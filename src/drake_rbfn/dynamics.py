@@ -149,24 +149,28 @@ class ActiveJointDynamics:
     def _psi_here(self) -> np.ndarray:
         G = self.constraint_jacobian()
         H_a, H_p = G[:, self.active_index], G[:, self.passive_index]
-        J = -np.linalg.lstsq(H_p, H_a, rcond=None)[0]
+        # Least-squares left inverse of H_p (full column rank away from type II singularities);
+        # the rows of a planar mechanism's z components are zero and drop out.
+        self._H_p_pinv = np.linalg.solve(H_p.T @ H_p, H_p.T)
         psi = np.zeros((self.plant.num_positions(), self.num_active))
         psi[self.active_index] = np.eye(self.num_active)
-        psi[self.passive_index] = J
-        self._H_p = H_p
+        psi[self.passive_index] = -self._H_p_pinv @ H_a
         return psi
 
-    def terms(self, q_a, v_a, w_list: Sequence[np.ndarray] = ()) -> dict:
+    def terms(
+        self, q_a, v_a, w_list: Sequence[np.ndarray] = (), *, with_Ca_v: bool = True
+    ) -> dict:
         """Everything at one state: Psi, M_O, Ma, Ga, ``Ca v_a`` and ``Ca w`` for each w.
 
-        Returns a dict with keys ``psi``, ``M_O``, ``Ma``, ``Ga``, ``Ca_v`` (= Ca(q, v) v) and
-        ``Ca_w`` (list, Ca(q, v) w for each w in ``w_list``).
+        Returns a dict with keys ``psi``, ``M_O``, ``Ma``, ``Ga``, ``v_O``, ``Ca_v``
+        (= Ca(q, v) v; None when ``with_Ca_v`` is False) and ``Ca_w`` (list, Ca(q, v) w for each
+        w in ``w_list``).
         """
         q_a = np.asarray(q_a, dtype=float)
         v_a = np.asarray(v_a, dtype=float)
         self.set_positions(q_a)
         psi = self._psi_here()
-        H_p = self._H_p
+        H_p_pinv = self._H_p_pinv
         M_O = self.plant.CalcMassMatrix(self.context)
         v_O = psi @ v_a
         tau_g = self.plant.CalcGravityGeneralizedForces(self.context)
@@ -174,11 +178,13 @@ class ActiveJointDynamics:
 
         def psidot(hdot_u):  # Psidot w given Hdot_q(v) Psi w
             out = np.zeros(n)
-            out[self.passive_index] = -np.linalg.lstsq(H_p, hdot_u, rcond=None)[0]
+            out[self.passive_index] = -H_p_pinv @ hdot_u
             return out
 
-        b, a = self._bias_terms(v_O)
-        Ca_v = psi.T @ (M_O @ psidot(a) + b)
+        Ca_v = None
+        if with_Ca_v:
+            b, a = self._bias_terms(v_O)
+            Ca_v = psi.T @ (M_O @ psidot(a) + b)
         Ca_w = []
         for w in w_list:
             u = psi @ np.asarray(w, dtype=float)
@@ -205,16 +211,16 @@ class ActiveJointDynamics:
     def coriolis_matrix(self, q_a, v_a) -> np.ndarray:
         """Ca(q_a, v_a) as a matrix (its columns are Ca e_k)."""
         basis = np.eye(self.num_active)
-        return np.column_stack(self.terms(q_a, v_a, list(basis))["Ca_w"])
+        return np.column_stack(self.terms(q_a, v_a, list(basis), with_Ca_v=False)["Ca_w"])
 
     def active_dynamics(self, q_a, v_a) -> tuple[np.ndarray, np.ndarray]:
         """(Ma, Ca) at the state (q_a, v_a)."""
-        t = self.terms(q_a, v_a, list(np.eye(self.num_active)))
+        t = self.terms(q_a, v_a, list(np.eye(self.num_active)), with_Ca_v=False)
         return t["Ma"], np.column_stack(t["Ca_w"])
 
     def inverse_dynamics(self, q_a, v_a, vdot_ref, v_ref) -> np.ndarray:
         """Ma(q) vdot_ref + Ca(q, v) v_ref + Ga(q): the model torque of the controllers."""
-        t = self.terms(q_a, v_a, [v_ref])
+        t = self.terms(q_a, v_a, [v_ref], with_Ca_v=False)
         return t["Ma"] @ np.asarray(vdot_ref, dtype=float) + t["Ca_w"][0] + t["Ga"]
 
     def forward_dynamics(self, q_a, v_a, u, generalized_force=None) -> np.ndarray:

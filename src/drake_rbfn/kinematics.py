@@ -26,6 +26,7 @@ finite, not reachable in the working mode, or closer to a singularity than ``min
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -73,30 +74,32 @@ class SingularityMargin:
         return float(min(min(self.type1), self.type2))
 
 
-def _as_vector2(x, what: str) -> np.ndarray:
+def _as_vector2(x, what: str) -> tuple[float, float]:
+    """Two finite floats from ``x`` (fast path for tuples, lists and arrays of shape (2,))."""
+    try:
+        if len(x) == 2:
+            a, b = float(x[0]), float(x[1])
+            if math.isfinite(a) and math.isfinite(b):
+                return a, b
+    except (TypeError, ValueError):
+        pass
     arr = np.asarray(x, dtype=float)
     if arr.shape != (2,):
         raise ValueError(f"{what} = {x!r}: expected 2 numbers, got shape {arr.shape}")
-    if not np.all(np.isfinite(arr)):
-        raise ValueError(f"{what} = {arr.tolist()}: expected finite numbers (no NaN or inf)")
-    return arr
-
-
-def _u(theta: float) -> np.ndarray:
-    return np.array([np.cos(theta), np.sin(theta)])
-
-
-def _du(theta: float) -> np.ndarray:
-    return np.array([-np.sin(theta), np.cos(theta)])
+    raise ValueError(f"{what} = {arr.tolist()}: expected finite numbers (no NaN or inf)")
 
 
 def _wrap(angle: float) -> float:
     """Wrap to (-pi, pi]."""
-    return float(np.pi - np.mod(np.pi - angle, 2.0 * np.pi))
+    return math.pi - (math.pi - angle) % (2.0 * math.pi)
 
 
 class FiveBarKinematics:
-    """Forward/inverse kinematics and Jacobians of the five-bar in the elbows-out mode."""
+    """Forward/inverse kinematics and Jacobians of the five-bar in the elbows-out mode.
+
+    Implemented with scalar ``math`` (2-vectors make numpy's per-call overhead dominate);
+    results are returned as numpy arrays.
+    """
 
     def __init__(self, geometry: FiveBarGeometry, *, min_margin: float = DEFAULT_MIN_MARGIN):
         if not (0.0 <= min_margin < 1.0):
@@ -109,21 +112,21 @@ class FiveBarKinematics:
         a1, a2 = _as_vector2(q_a, "q_a")
         p1, p2 = _as_vector2(theta_p, "theta_p")
         return SingularityMargin(
-            type1=(abs(np.sin(p1 - a1)), abs(np.sin(p2 - a2))), type2=abs(np.sin(p1 - p2))
+            type1=(abs(math.sin(p1 - a1)), abs(math.sin(p2 - a2))), type2=abs(math.sin(p1 - p2))
         )
 
-    def _check_margin(self, q_a, theta_p, what: str) -> None:
-        m = self.singularity_margin(q_a, theta_p)
-        if min(m.type1) < self.min_margin:
-            chain = 1 + int(np.argmin(m.type1))
+    def _check_margin(self, a1, a2, p1, p2, what: str) -> None:
+        m1, m2, m12 = abs(math.sin(p1 - a1)), abs(math.sin(p2 - a2)), abs(math.sin(p1 - p2))
+        if min(m1, m2) < self.min_margin:
+            chain = 1 if m1 <= m2 else 2
             raise ValueError(
                 f"{what}: too near a type I (serial) singularity of chain {chain} "
-                f"(margin |sin| = {min(m.type1):.3g} < {self.min_margin:g})"
+                f"(margin |sin| = {min(m1, m2):.3g} < {self.min_margin:g})"
             )
-        if m.type2 < self.min_margin:
+        if m12 < self.min_margin:
             raise ValueError(
                 f"{what}: too near a type II (parallel) singularity "
-                f"(margin |sin| = {m.type2:.3g} < {self.min_margin:g})"
+                f"(margin |sin| = {m12:.3g} < {self.min_margin:g})"
             )
 
     # ---------------------------------------------------------------------------- inverse
@@ -135,32 +138,31 @@ class FiveBarKinematics:
     def inverse_kinematics_full(self, p) -> tuple[np.ndarray, np.ndarray]:
         """(q_a, theta_p) for the end-effector point ``p``: active and absolute passive angles."""
         g = self.geometry
-        E = _as_vector2(p, "end-effector point p")
-        what = f"end-effector point p = ({E[0]:.6g}, {E[1]:.6g}) m"
-        angles = []
-        chains = ((g.A1, g.l11, g.l12, +1.0, 1), (g.A2, g.l21, g.l22, -1.0, 2))
-        for A, l1, l2, sign, chain in chains:
-            d_vec = E - A
-            d = float(np.hypot(*d_vec))
+        x, y = _as_vector2(p, "end-effector point p")
+        what = f"end-effector point p = ({x:.6g}, {y:.6g}) m"
+        out = []
+        chains = ((0.0, g.l11, g.l12, +1.0, 1), (g.l0, g.l21, g.l22, -1.0, 2))
+        for ax, l1, l2, sign, chain in chains:
+            dx, dy = x - ax, y
+            d = math.hypot(dx, dy)
             if d >= l1 + l2 or d <= abs(l1 - l2):
                 raise ValueError(
                     f"{what} is unreachable: distance {d:.6g} m from A{chain} outside "
                     f"({abs(l1 - l2):.6g}, {l1 + l2:.6g}) m"
                 )
             cos_gamma = (l1 * l1 + d * d - l2 * l2) / (2.0 * l1 * d)
-            gamma = float(np.arccos(np.clip(cos_gamma, -1.0, 1.0)))
-            theta_a = float(np.arctan2(d_vec[1], d_vec[0])) + sign * gamma
-            P = A + l1 * _u(theta_a)
-            theta_p_rel = _wrap(float(np.arctan2(*(E - P)[::-1])) - theta_a)
-            angles.append((theta_a, theta_a + theta_p_rel))
-        q_a = np.array([angles[0][0], angles[1][0]])
-        # theta_a1 in (0, 2 pi): atan2 of a point above the base is in (0, pi) and gamma in (0, pi).
-        if q_a[0] <= 0.0:
-            q_a[0] += 2.0 * np.pi
-            angles[0] = (q_a[0], angles[0][1] + 2.0 * np.pi)
-        theta_p = np.array([angles[0][1], angles[1][1]])
-        self._check_margin(q_a, theta_p, what)
-        return q_a, theta_p
+            gamma = math.acos(min(1.0, max(-1.0, cos_gamma)))
+            theta_a = math.atan2(dy, dx) + sign * gamma
+            px, py = ax + l1 * math.cos(theta_a), l1 * math.sin(theta_a)
+            rel = _wrap(math.atan2(y - py, x - px) - theta_a)
+            out.append((theta_a, rel))
+        (a1, rel1), (a2, rel2) = out
+        # theta_a1 in (0, 2 pi): atan2 of a point above the base is in (0, pi), gamma in (0, pi).
+        if a1 <= 0.0:
+            a1 += 2.0 * math.pi
+        p1, p2 = a1 + rel1, a2 + rel2
+        self._check_margin(a1, a2, p1, p2, what)
+        return np.array([a1, a2]), np.array([p1, p2])
 
     # ---------------------------------------------------------------------------- forward
     def forward_kinematics(self, q_a) -> np.ndarray:
@@ -176,28 +178,28 @@ class FiveBarKinematics:
         elbow angle of chain 1 in (-pi, 0), of chain 2 in (0, pi)).
         """
         g = self.geometry
-        a = _as_vector2(q_a, "q_a")
-        what = f"active angles q_a = ({a[0]:.6g}, {a[1]:.6g}) rad"
-        P1 = g.A1 + g.l11 * _u(a[0])
-        P2 = g.A2 + g.l21 * _u(a[1])
-        w = P2 - P1
-        d = float(np.hypot(*w))
+        a1, a2 = _as_vector2(q_a, "q_a")
+        what = f"active angles q_a = ({a1:.6g}, {a2:.6g}) rad"
+        p1x, p1y = g.l11 * math.cos(a1), g.l11 * math.sin(a1)
+        p2x, p2y = g.l0 + g.l21 * math.cos(a2), g.l21 * math.sin(a2)
+        wx, wy = p2x - p1x, p2y - p1y
+        d = math.hypot(wx, wy)
         if d >= g.l12 + g.l22 or d <= abs(g.l12 - g.l22):
             raise ValueError(
                 f"{what} cannot be assembled: elbow distance |P1P2| = {d:.6g} m outside "
                 f"({abs(g.l12 - g.l22):.6g}, {g.l12 + g.l22:.6g}) m"
             )
         along = (g.l12**2 - g.l22**2 + d * d) / (2.0 * d)
-        h = float(np.sqrt(max(g.l12**2 - along * along, 0.0)))
-        e_w = w / d
-        E = P1 + along * e_w + h * np.array([-e_w[1], e_w[0]])
-        rel1 = _wrap(float(np.arctan2(*(E - P1)[::-1])) - a[0])
-        rel2 = _wrap(float(np.arctan2(*(E - P2)[::-1])) - a[1])
-        theta_p = np.array([a[0] + rel1, a[1] + rel2])
-        self._check_margin(a, theta_p, what)
+        h = math.sqrt(max(g.l12**2 - along * along, 0.0))
+        ux, uy = wx / d, wy / d
+        ex, ey = p1x + along * ux - h * uy, p1y + along * uy + h * ux
+        rel1 = _wrap(math.atan2(ey - p1y, ex - p1x) - a1)
+        rel2 = _wrap(math.atan2(ey - p2y, ex - p2x) - a2)
+        p1, p2 = a1 + rel1, a2 + rel2
+        self._check_margin(a1, a2, p1, p2, what)
         if not (rel1 < 0.0 < rel2):
             raise ValueError(f"{what} is not in the elbows-out working mode")
-        return E, theta_p
+        return np.array([ex, ey]), np.array([p1, p2])
 
     # --------------------------------------------------------------------------- Jacobians
     def constraint_jacobians(self, q_a, theta_p) -> tuple[np.ndarray, np.ndarray]:
@@ -205,21 +207,53 @@ class FiveBarKinematics:
         g = self.geometry
         a1, a2 = q_a
         p1, p2 = theta_p
-        H_a = np.column_stack([g.l11 * _du(a1), -g.l21 * _du(a2)])
-        H_p = np.column_stack([g.l12 * _du(p1), -g.l22 * _du(p2)])
+        H_a = np.array(
+            [
+                [-g.l11 * math.sin(a1), g.l21 * math.sin(a2)],
+                [g.l11 * math.cos(a1), -g.l21 * math.cos(a2)],
+            ]
+        )
+        H_p = np.array(
+            [
+                [-g.l12 * math.sin(p1), g.l22 * math.sin(p2)],
+                [g.l12 * math.cos(p1), -g.l22 * math.cos(p2)],
+            ]
+        )
         return H_a, H_p
+
+    def _passive_jacobian(self, a1, a2, p1, p2):
+        """J = -(dH/dtheta_p)^-1 dH/dq_a as nested tuples (closed-form 2x2 inverse)."""
+        g = self.geometry
+        # H_p = [[-l12 s1, l22 s2], [l12 c1, -l22 c2]], det = l12 l22 sin(p1 - p2)
+        s1, c1, s2, c2 = math.sin(p1), math.cos(p1), math.sin(p2), math.cos(p2)
+        det = g.l12 * g.l22 * (s1 * c2 - c1 * s2)
+        inv = ((-g.l22 * c2 / det, -g.l22 * s2 / det), (-g.l12 * c1 / det, -g.l12 * s1 / det))
+        ha = (
+            (-g.l11 * math.sin(a1), g.l21 * math.sin(a2)),
+            (g.l11 * math.cos(a1), -g.l21 * math.cos(a2)),
+        )
+        J = tuple(
+            tuple(-(inv[i][0] * ha[0][k] + inv[i][1] * ha[1][k]) for k in range(2))
+            for i in range(2)
+        )
+        return J, inv
 
     def passive_jacobian(self, q_a, theta_p) -> np.ndarray:
         """J = d theta_p / d q_a = -(dH/dtheta_p)^-1 dH/dq_a (2 x 2)."""
-        H_a, H_p = self.constraint_jacobians(q_a, theta_p)
-        return -np.linalg.solve(H_p, H_a)
+        J, _ = self._passive_jacobian(q_a[0], q_a[1], theta_p[0], theta_p[1])
+        return np.array(J)
 
     def end_effector_jacobian(self, q_a, theta_p) -> np.ndarray:
         """J_E = dp/dq_a (2 x 2), m/rad, along the closed chain (through chain 1)."""
         g = self.geometry
-        J = self.passive_jacobian(q_a, theta_p)
-        return np.column_stack([g.l11 * _du(q_a[0]), np.zeros(2)]) + np.outer(
-            g.l12 * _du(theta_p[0]), J[0]
+        a1, p1 = q_a[0], theta_p[0]
+        J, _ = self._passive_jacobian(q_a[0], q_a[1], theta_p[0], theta_p[1])
+        s1, c1, sp, cp = math.sin(a1), math.cos(a1), math.sin(p1), math.cos(p1)
+        return np.array(
+            [
+                [-g.l11 * s1 - g.l12 * sp * J[0][0], -g.l12 * sp * J[0][1]],
+                [g.l11 * c1 + g.l12 * cp * J[0][0], g.l12 * cp * J[0][1]],
+            ]
         )
 
     def hessian_terms(self, q_a, theta_p, v_a) -> tuple[np.ndarray, np.ndarray]:
@@ -229,21 +263,30 @@ class FiveBarKinematics:
         accelerations from the analytic second derivative of the loop closure).
         """
         g = self.geometry
-        a1, a2 = q_a
-        p1, p2 = theta_p
-        J = self.passive_jacobian(q_a, theta_p)
-        vp = J @ v_a
+        a1, a2 = q_a[0], q_a[1]
+        p1, p2 = theta_p[0], theta_p[1]
+        w1, w2 = float(v_a[0]), float(v_a[1])
+        J, inv = self._passive_jacobian(a1, a2, p1, p2)
+        vp1 = J[0][0] * w1 + J[0][1] * w2
+        vp2 = J[1][0] * w1 + J[1][1] * w2
         # d/dt of H_a v_a + H_p v_p = 0 gives H_p vdot_p = -H_a vdot_a - c with
         # c = -(l11 u(a1) wa1^2 - l21 u(a2) wa2^2) - (l12 u(p1) wp1^2 - l22 u(p2) wp2^2).
-        c = -(g.l11 * _u(a1) * v_a[0] ** 2 - g.l21 * _u(a2) * v_a[1] ** 2) - (
-            g.l12 * _u(p1) * vp[0] ** 2 - g.l22 * _u(p2) * vp[1] ** 2
+        cx = -(g.l11 * math.cos(a1) * w1 * w1 - g.l21 * math.cos(a2) * w2 * w2) - (
+            g.l12 * math.cos(p1) * vp1 * vp1 - g.l22 * math.cos(p2) * vp2 * vp2
         )
-        _, H_p = self.constraint_jacobians(q_a, theta_p)
-        vdot_p_bias = -np.linalg.solve(H_p, c)  # passive acceleration for vdot_a = 0
+        cy = -(g.l11 * math.sin(a1) * w1 * w1 - g.l21 * math.sin(a2) * w2 * w2) - (
+            g.l12 * math.sin(p1) * vp1 * vp1 - g.l22 * math.sin(p2) * vp2 * vp2
+        )
+        bias_p1 = -(inv[0][0] * cx + inv[0][1] * cy)  # passive acceleration for vdot_a = 0
         # E = A1 + l11 u(a1) + l12 u(p1)
-        bias_E = (
-            -g.l11 * _u(a1) * v_a[0] ** 2
-            - g.l12 * _u(p1) * vp[0] ** 2
-            + g.l12 * _du(p1) * vdot_p_bias[0]
+        bias_E = np.array(
+            [
+                -g.l11 * math.cos(a1) * w1 * w1
+                - g.l12 * math.cos(p1) * vp1 * vp1
+                - g.l12 * math.sin(p1) * bias_p1,
+                -g.l11 * math.sin(a1) * w1 * w1
+                - g.l12 * math.sin(p1) * vp1 * vp1
+                + g.l12 * math.cos(p1) * bias_p1,
+            ]
         )
-        return vp, bias_E
+        return np.array([vp1, vp2]), bias_E

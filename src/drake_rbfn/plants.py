@@ -12,7 +12,6 @@ Both get the same :class:`JointFriction` and :class:`StepDisturbance` through th
 ``applied_generalized_force`` input, and expose the same ``state`` and ``actuation`` ports.
 """
 
-from __future__ import annotations
 
 from dataclasses import dataclass, field
 
@@ -21,7 +20,7 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import Adder
 
 from .fivebar import ACTIVE_JOINTS, FiveBar
-from .mechanism import make_discrete_plant
+from .mechanism import make_discrete_plant, scale_com_distances
 from .systems.disturbance import StepDisturbance
 from .systems.joint_friction import JointFriction
 from .systems.reduced_plant import ReducedPlant
@@ -65,11 +64,18 @@ class PlantHandles:
     actuation_port: object
     num_positions: int
     active_index: np.ndarray
+    com_scale: float = 1.0
 
     def set_initial_state(self, root_context, q_O, v_O) -> None:
-        """Write the plant state (MultibodyPlant layout) into the diagram's ``root_context``."""
+        """Write the plant state (MultibodyPlant layout) into the diagram's ``root_context``.
+
+        For the SAP plant this also sets the true model's parameters (COM scale) in the
+        context; the reduced plant carries them in its FiveBar.
+        """
         context = self.plant.GetMyMutableContextFromRoot(root_context)
         if self.kind == "sap":
+            if self.com_scale != 1.0:
+                scale_com_distances(self.plant, context, self.com_scale)
             self.plant.SetPositionsAndVelocities(context, np.concatenate([q_O, v_O]))
         else:
             self.plant.set_active_state(context, q_O[self.active_index], v_O[self.active_index])
@@ -86,7 +92,8 @@ def add_plant(
 ) -> PlantHandles:
     """Add the plant ``kind`` with its friction and disturbance to ``builder``.
 
-    ``bar`` supplies the (true) model; for the reduced plant it is the dynamics model itself.
+    ``bar`` supplies the (true) model: the reduced plant integrates its dynamics, and the SAP
+    plant (loaded from the same URDF) gets its COM scale in :meth:`PlantHandles.set_initial_state`.
     """
     if kind not in PLANT_KINDS:
         raise ValueError(f"plant kind = {kind!r}: expected one of {', '.join(PLANT_KINDS)}")
@@ -137,6 +144,7 @@ def add_plant(
         actuation_port=plant.GetInputPort("actuation"),
         num_positions=n,
         active_index=np.asarray(active_index),
+        com_scale=bar.com_scale,
     )
 
 

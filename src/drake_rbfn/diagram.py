@@ -1,0 +1,190 @@
+"""Wire the closed loop of a scenario into one named Drake Diagram.
+
+::
+
+    TrajectorySource --q_d, v_d, vdot_d--> SlidingReference | ComputedTorqueReference
+    plant.state --> active_state (MatrixGain) --> active_split (q, v) ----^
+        reference --v_ref, vdot_ref--> NominalDynamics --------------------+
+        reference --e, edot, r------> RbfnBank (y) ---------------------> torque (Adder)
+        reference --r---------------> PdFeedback (-K r) -----------------+     |
+    torque --> plant.actuation;  JointFriction + StepDisturbance --> plant.applied_generalized_force
+
+The computed-torque controller uses only NominalDynamics (with v_ref = v); the proposed
+controllers add the RBFN bank and the PD term (eq 16). Loggers sample at the plant rate.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+
+import numpy as np
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import Adder, Demultiplexer, LogVectorOutput, MatrixGain
+
+from .fivebar import FiveBar
+from .plants import PlantHandles, add_plant, initial_state
+from .scenario import Scenario, validate_scenario
+from .systems.computed_torque_reference import ComputedTorqueReference
+from .systems.nominal_dynamics import NominalDynamics
+from .systems.pd_feedback import PdFeedback
+from .systems.rbfn_bank import RbfnBank
+from .systems.sliding_reference import SlidingReference
+from .systems.trajectory_source import TrajectorySource
+from .trajectories import CirclePath, LinearPath, check_path
+
+
+@dataclass
+class DiagramHandles:
+    """The built diagram and what simulations need to reach inside it."""
+
+    diagram: object
+    scenario: Scenario
+    plant: PlantHandles
+    true_model: FiveBar
+    nominal_model: FiveBar
+    path: object  # LinearPath | CirclePath
+    systems: dict  # name -> LeafSystem
+    loggers: dict  # name -> VectorLogSink
+    initial_state: tuple[np.ndarray, np.ndarray]  # (q_O, v_O) of the plant
+
+    def set_initial_state(self, root_context) -> None:
+        self.plant.set_initial_state(root_context, *self.initial_state)
+
+
+def make_path(scenario: Scenario):
+    t = scenario.trajectory
+    if t.kind == "linear":
+        return LinearPath(start=t.start_m, end=t.end_m, duration_s=t.travel_time_s)
+    return CirclePath(
+        center=t.center_m,
+        radius_m=t.radius_m,
+        angular_rate_rad_s=t.angular_rate_rad_s,
+        phase_rad=t.phase_rad,
+    )
+
+
+def build_diagram(
+    scenario: Scenario,
+    *,
+    meshcat=None,
+    true_model: FiveBar | None = None,
+    nominal_model: FiveBar | None = None,
+) -> DiagramHandles:
+    """Build the closed loop of ``scenario`` (validated first, the path along its whole span).
+
+    ``true_model`` / ``nominal_model`` may be passed to reuse already built models; they must
+    match ``scenario.plant.com_scale`` / ``scenario.controller.nominal_com_scale``.
+    """
+    validate_scenario(scenario)
+    s = scenario
+    true_model = true_model or FiveBar.paper(com_scale=s.plant.com_scale)
+    nominal_model = nominal_model or FiveBar.paper(com_scale=s.controller.nominal_com_scale)
+    if true_model.com_scale != s.plant.com_scale:
+        raise ValueError("true_model.com_scale does not match scenario.plant.com_scale")
+    if nominal_model.com_scale != s.controller.nominal_com_scale:
+        raise ValueError("nominal_model.com_scale does not match controller.nominal_com_scale")
+    path = make_path(s)
+    check_path(true_model.kinematics, path, s.duration_s)
+    q0, v0 = initial_state(true_model, s.initial_point_m)
+
+    builder = DiagramBuilder()
+    plant = add_plant(
+        builder,
+        true_model,
+        kind=s.plant.kind,
+        time_step_s=s.plant.time_step_s,
+        friction=s.plant.friction,
+        disturbance=s.plant.disturbance,
+    )
+    n = plant.num_positions
+    na = len(plant.active_index)
+    select = np.zeros((2 * na, 2 * n))
+    for k, i in enumerate(plant.active_index):
+        select[k, i] = 1.0
+        select[na + k, n + i] = 1.0
+    systems = {}
+
+    def add(name, system):
+        systems[name] = builder.AddNamedSystem(name, system)
+        return systems[name]
+
+    selector = add("active_state", MatrixGain(select))
+    split = add("active_split", Demultiplexer([na, na]))
+    builder.Connect(plant.state_port, selector.get_input_port())
+    builder.Connect(selector.get_output_port(), split.get_input_port())
+    q_port, v_port = split.get_output_port(0), split.get_output_port(1)
+
+    source = add("trajectory", TrajectorySource(true_model.kinematics, path))
+    c = s.controller
+    if c.kind == "ctc":
+        reference = add("reference", ComputedTorqueReference(Kp=c.Kp, Kv=c.Kv))
+    else:
+        reference = add("reference", SlidingReference(Lambda=c.Lambda))
+    for name in ("q_d", "v_d", "vdot_d"):
+        builder.Connect(source.GetOutputPort(name), reference.GetInputPort(name))
+    builder.Connect(q_port, reference.GetInputPort("q"))
+    builder.Connect(v_port, reference.GetInputPort("v"))
+
+    nominal = add("nominal_dynamics", NominalDynamics(nominal_model))
+    builder.Connect(q_port, nominal.GetInputPort("q"))
+    builder.Connect(v_port, nominal.GetInputPort("v"))
+    builder.Connect(reference.GetOutputPort("v_ref"), nominal.GetInputPort("v_ref"))
+    builder.Connect(reference.GetOutputPort("vdot_ref"), nominal.GetInputPort("vdot_ref"))
+
+    torque_parts = {"tau_nominal": nominal.GetOutputPort("tau")}
+    if c.kind != "ctc":
+        rbfn_config = dataclasses.replace(
+            c.rbfn, tune_centres_and_sigmas=(c.kind == "rbfn_full")
+        )
+        bank = add("rbfn_bank", RbfnBank(rbfn_config, na))
+        pd = add("pd_feedback", PdFeedback(K=c.K))
+        for name in ("e", "edot", "r"):
+            builder.Connect(reference.GetOutputPort(name), bank.GetInputPort(name))
+        builder.Connect(reference.GetOutputPort("r"), pd.GetInputPort("r"))
+        torque_parts["tau_rbfn"] = bank.GetOutputPort("y")
+        torque_parts["tau_pd"] = pd.GetOutputPort("tau")
+    torque = add("torque", Adder(len(torque_parts), na))
+    for k, port in enumerate(torque_parts.values()):
+        builder.Connect(port, torque.get_input_port(k))
+    builder.Connect(torque.get_output_port(), plant.actuation_port)
+
+    loggers = {}
+
+    def log(name, port, period):
+        logger = LogVectorOutput(port, builder, publish_period=period)
+        logger.set_name(f"log_{name}")
+        loggers[name] = logger
+
+    h = s.log_period_s
+    log("state", plant.state_port, h)
+    log("q_d", source.GetOutputPort("q_d"), h)
+    log("v_d", source.GetOutputPort("v_d"), h)
+    log("p_d", source.GetOutputPort("p_d"), h)
+    log("tau", torque.get_output_port(), h)
+    for name, port in torque_parts.items():
+        log(name, port, h)
+    if c.kind != "ctc":
+        log("rbfn_parameters", systems["rbfn_bank"].GetOutputPort("parameters"),
+            s.parameter_log_period_s)
+
+    if meshcat is not None:
+        if plant.scene_graph is None:
+            raise ValueError("meshcat visualisation needs the SAP plant (plant.kind = 'sap')")
+        from pydrake.geometry import MeshcatVisualizer
+
+        MeshcatVisualizer.AddToBuilder(builder, plant.scene_graph, meshcat)
+
+    diagram = builder.Build()
+    diagram.set_name(f"closed_loop_{s.name or 'scenario'}")
+    return DiagramHandles(
+        diagram=diagram,
+        scenario=s,
+        plant=plant,
+        true_model=true_model,
+        nominal_model=nominal_model,
+        path=path,
+        systems=systems,
+        loggers=loggers,
+        initial_state=(q0, v0),
+    )

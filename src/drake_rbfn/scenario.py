@@ -1,0 +1,200 @@
+"""Simulation cases as typed dataclasses, loaded from YAML with ``pydrake.common.yaml``.
+
+(No ``from __future__ import annotations`` here: the YAML loader needs real field types.)
+
+A scenario file gives only what differs from the defaults below; unknown keys are an error.
+The paper's six cases live in ``scenarios/*.yaml`` (installed with the package):
+
+    linear_ctc, linear_weights, linear_full, circle_ctc, circle_weights, circle_full
+    (+ linear_full_printed_start: the linear case from the start point as printed, see
+    SCENARIO.md)
+
+``load_scenario("circle_full")`` or ``load_scenario("path/to/case.yaml")``.
+"""
+
+
+import math
+from dataclasses import dataclass, field
+from importlib import resources
+from pathlib import Path
+
+import numpy as np
+from pydrake.common.yaml import yaml_load_typed
+from pydrake.systems.analysis import SimulatorConfig
+
+from .plants import PLANT_KINDS, DisturbanceConfig, FrictionConfig
+from .systems.rbfn_bank import RbfnConfig
+
+TRAJECTORY_KINDS = ("linear", "circle")
+CONTROLLER_KINDS = ("ctc", "rbfn_weights", "rbfn_full")
+PAPER_CASES = (
+    "linear_ctc",
+    "linear_weights",
+    "linear_full",
+    "circle_ctc",
+    "circle_weights",
+    "circle_full",
+)
+
+
+@dataclass
+class TrajectoryConfig:
+    """The desired end-effector path (task space, metres)."""
+
+    kind: str = "circle"  # "linear" (quintic timing) or "circle"
+    # linear
+    start_m: list[float] = field(default_factory=lambda: [0.04, 0.2])  # m
+    end_m: list[float] = field(default_factory=lambda: [0.088, 0.136])  # m
+    travel_time_s: float = 8.0  # s, quintic time scaling over [0, travel_time]
+    # circle
+    center_m: list[float] = field(default_factory=lambda: [0.066, 0.16])  # m
+    radius_m: float = 0.05  # m
+    angular_rate_rad_s: float = math.pi  # rad/s
+    phase_rad: float = math.pi / 2  # rad, angle of p_d(0) about the centre
+
+
+@dataclass
+class ControllerConfig:
+    """Which controller and its gains (per active joint)."""
+
+    kind: str = "rbfn_full"  # "ctc", "rbfn_weights" or "rbfn_full"
+    nominal_com_scale: float = 0.9  # nominal model: every COM distance x this factor
+    Kp: list[float] = field(default_factory=lambda: [7000.0, 7000.0])  # 1/s^2, CTC (eq 57)
+    Kv: list[float] = field(default_factory=lambda: [300.0, 300.0])  # 1/s, CTC (eq 57)
+    Lambda: list[float] = field(default_factory=lambda: [6.0, 6.0])  # 1/s, r = edot + Lambda e
+    K: list[float] = field(default_factory=lambda: [15.0, 15.0])  # N m s/rad, tau_PD = -K r
+    rbfn: RbfnConfig = field(default_factory=RbfnConfig)
+
+
+@dataclass
+class PlantConfig:
+    """The simulated (true) plant."""
+
+    kind: str = "sap"  # "sap" (discrete MultibodyPlant) or "reduced" (continuous)
+    time_step_s: float = 1e-3  # s, SAP step (ignored by the reduced plant)
+    com_scale: float = 1.0  # true model's COM distances x this factor (1 = the URDF)
+    friction: FrictionConfig = field(default_factory=FrictionConfig)
+    disturbance: DisturbanceConfig = field(default_factory=DisturbanceConfig)
+
+
+@dataclass
+class Scenario:
+    """One simulation case."""
+
+    name: str = ""  # defaults to the file's stem
+    trajectory: TrajectoryConfig = field(default_factory=TrajectoryConfig)
+    initial_point_m: list[float] = field(default_factory=lambda: [0.071, 0.215])  # m, at rest
+    duration_s: float = 10.0  # s
+    controller: ControllerConfig = field(default_factory=ControllerConfig)
+    plant: PlantConfig = field(default_factory=PlantConfig)
+    simulator: SimulatorConfig = field(default_factory=SimulatorConfig)
+    log_period_s: float = 1e-3  # s, sampling of the logged signals (the plant rate)
+    parameter_log_period_s: float = 1e-2  # s, sampling of the RBFN parameters
+    metric_window_start_s: float = 0.5  # s, metrics over [this, duration] (and over [0, T])
+
+
+def scenario_dir() -> Path:
+    return Path(str(resources.files("drake_rbfn") / "scenarios"))
+
+
+def scenario_names() -> list[str]:
+    return sorted(p.stem for p in scenario_dir().glob("*.yaml"))
+
+
+def load_scenario(name_or_path: str | Path) -> Scenario:
+    """Load a scenario by name (``scenarios/NAME.yaml``) or from a YAML file path.
+
+    Raises ``ValueError`` with a one-line message for a missing file, unknown keys, wrong
+    types or invalid values.
+    """
+    path = Path(name_or_path)
+    if not path.suffix:
+        candidate = scenario_dir() / f"{name_or_path}.yaml"
+        if not candidate.exists():
+            raise ValueError(
+                f"scenario {str(name_or_path)!r} not found: expected a YAML path or one of "
+                f"{', '.join(scenario_names())}"
+            )
+        path = candidate
+    if not path.exists():
+        raise ValueError(f"scenario file {str(path)!r} does not exist")
+    try:
+        scenario = yaml_load_typed(schema=Scenario, filename=str(path), defaults=Scenario())
+    except (RuntimeError, ValueError, TypeError) as error:
+        message = " ".join(str(error).split())
+        raise ValueError(f"{path.name}: {message}") from None
+    if not scenario.name:
+        scenario.name = path.stem
+    validate_scenario(scenario)
+    return scenario
+
+
+def paper_scenarios() -> dict[str, Scenario]:
+    """The paper's six cases, keyed by name."""
+    return {name: load_scenario(name) for name in PAPER_CASES}
+
+
+def _positive(value, where: str) -> None:
+    values = np.atleast_1d(np.asarray(value, dtype=float))
+    if values.size == 0 or not np.all(np.isfinite(values)) or np.any(values <= 0):
+        raise ValueError(f"{where} = {value!r}: expected finite value(s) > 0")
+
+
+def _pair(value, where: str) -> None:
+    values = np.asarray(value, dtype=float)
+    if values.shape != (2,) or not np.all(np.isfinite(values)):
+        raise ValueError(f"{where} = {value!r}: expected two finite numbers")
+
+
+def validate_scenario(s: Scenario) -> None:
+    """Check every field's range (not yet the path against the workspace: see diagram)."""
+    if s.trajectory.kind not in TRAJECTORY_KINDS:
+        raise ValueError(
+            f"trajectory.kind = {s.trajectory.kind!r}: expected one of {TRAJECTORY_KINDS}"
+        )
+    if s.controller.kind not in CONTROLLER_KINDS:
+        raise ValueError(
+            f"controller.kind = {s.controller.kind!r}: expected one of {CONTROLLER_KINDS}"
+        )
+    if s.plant.kind not in PLANT_KINDS:
+        raise ValueError(f"plant.kind = {s.plant.kind!r}: expected one of {PLANT_KINDS}")
+    t = s.trajectory
+    for name in ("start_m", "end_m", "center_m"):
+        _pair(getattr(t, name), f"trajectory.{name}")
+    _pair(s.initial_point_m, "initial_point_m")
+    _positive(t.travel_time_s, "trajectory.travel_time_s")
+    _positive(t.radius_m, "trajectory.radius_m")
+    if not np.isfinite(t.angular_rate_rad_s):
+        raise ValueError(f"trajectory.angular_rate_rad_s = {t.angular_rate_rad_s!r}: not finite")
+    _positive(s.duration_s, "duration_s")
+    _positive(s.log_period_s, "log_period_s")
+    _positive(s.parameter_log_period_s, "parameter_log_period_s")
+    if not (0 <= s.metric_window_start_s < s.duration_s):
+        raise ValueError(
+            f"metric_window_start_s = {s.metric_window_start_s!r}: expected a value in "
+            f"[0, duration_s = {s.duration_s})"
+        )
+    c = s.controller
+    _positive(c.nominal_com_scale, "controller.nominal_com_scale")
+    for name in ("Kp", "Kv", "Lambda", "K"):
+        _positive(getattr(c, name), f"controller.{name}")
+        if len(getattr(c, name)) != 2:
+            raise ValueError(f"controller.{name} = {getattr(c, name)!r}: expected 2 values")
+    if c.kind != "ctc":
+        c.rbfn.validate(2)
+    p = s.plant
+    _positive(p.time_step_s, "plant.time_step_s")
+    _positive(p.com_scale, "plant.com_scale")
+    f = p.friction
+    for name in ("coulomb_Nm", "viscous_Nms"):
+        value = getattr(f, name)
+        if not (np.isfinite(value) and value >= 0):
+            raise ValueError(f"plant.friction.{name} = {value!r}: expected a finite value >= 0")
+    _positive(f.sign_width_rad_s, "plant.friction.sign_width_rad_s")
+    _pair(p.disturbance.magnitude_Nm, "plant.disturbance.magnitude_Nm")
+    if not np.isfinite(p.disturbance.start_time_s):
+        raise ValueError(
+            f"plant.disturbance.start_time_s = {p.disturbance.start_time_s!r}: not finite"
+        )
+    _positive(s.simulator.accuracy, "simulator.accuracy")
+    _positive(s.simulator.max_step_size, "simulator.max_step_size")

@@ -1,0 +1,126 @@
+"""Run a scenario: build its diagram, simulate it, return the time series and the metrics."""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
+
+from .diagram import DiagramHandles, build_diagram
+from .metrics import tracking_metrics
+from .scenario import Scenario
+
+
+@dataclass
+class SimulationResult:
+    """Time series (plant-rate samples, rows = time) and metrics of one run."""
+
+    scenario: Scenario
+    t: np.ndarray  # (N,) s
+    q: np.ndarray  # (N, n) rad, plant positions (URDF joints)
+    v: np.ndarray  # (N, n) rad/s
+    q_a: np.ndarray  # (N, Na) rad, active joints
+    v_a: np.ndarray  # (N, Na) rad/s
+    q_d: np.ndarray  # (N, Na) rad
+    v_d: np.ndarray  # (N, Na) rad/s
+    p: np.ndarray  # (N, 2) m, end-effector
+    p_d: np.ndarray  # (N, 2) m
+    tau: np.ndarray  # (N, Na) N m, total actuation
+    tau_parts: dict  # name -> (N, Na) N m: tau_nominal, tau_rbfn, tau_pd
+    loop_closure_error_m: np.ndarray  # (N,)
+    rbfn_t: np.ndarray | None = None  # (M,) s, parameter samples
+    rbfn_parameters: np.ndarray | None = None  # (M, size) the RbfnBank state
+    metrics: dict = field(default_factory=dict)
+    stats: dict = field(default_factory=dict)
+
+
+def _aligned(log, t_ref: np.ndarray) -> np.ndarray:
+    """Logged samples at the times ``t_ref`` (duplicates at equal times: keep the last)."""
+    t = log.sample_times()
+    data = log.data().T
+    # VectorLogSink may record a time twice (initialisation and first publish).
+    keep = np.r_[t[1:] != t[:-1], True]
+    t, data = t[keep], data[keep]
+    index = np.searchsorted(t, t_ref)
+    if not np.allclose(t[np.minimum(index, t.size - 1)], t_ref, atol=1e-12, rtol=0):
+        raise RuntimeError("logged signals are not sampled at the same times")
+    return data[index]
+
+
+def run(handles: DiagramHandles, *, progress=None) -> SimulationResult:
+    """Simulate a built diagram from its initial state to the scenario's duration."""
+    s = handles.scenario
+    simulator = Simulator(handles.diagram)
+    ApplySimulatorConfig(s.simulator, simulator)
+    context = simulator.get_mutable_context()
+    handles.set_initial_state(context)
+    start = time.perf_counter()
+    simulator.Initialize()
+    if progress is None:
+        simulator.AdvanceTo(s.duration_s)
+    else:
+        for t_next in np.linspace(0, s.duration_s, 11)[1:]:
+            simulator.AdvanceTo(t_next)
+            progress(t_next / s.duration_s)
+    wall = time.perf_counter() - start
+
+    def log(name):
+        return handles.loggers[name].FindLog(simulator.get_context())
+
+    state_log = log("state")
+    t = state_log.sample_times()
+    t = t[np.r_[t[1:] != t[:-1], True]]
+    x = _aligned(state_log, t)
+    model = handles.true_model
+    n = model.num_positions
+    q, v = x[:, :n], x[:, n:]
+    active = handles.plant.active_index
+    q_d = _aligned(log("q_d"), t)
+    p_d = _aligned(log("p_d"), t)
+    tau = _aligned(log("tau"), t)
+    parts = {
+        name: _aligned(log(name), t)
+        for name in ("tau_nominal", "tau_rbfn", "tau_pd")
+        if name in handles.loggers
+    }
+    p = np.array([model.end_effector(qk) for qk in q])
+    gaps = np.array([model.loop_closure_error(qk) for qk in q])
+    result = SimulationResult(
+        scenario=s,
+        t=t,
+        q=q,
+        v=v,
+        q_a=q[:, active],
+        v_a=v[:, active],
+        q_d=q_d,
+        v_d=_aligned(log("v_d"), t),
+        p=p,
+        p_d=p_d,
+        tau=tau,
+        tau_parts=parts,
+        loop_closure_error_m=gaps,
+    )
+    if "rbfn_parameters" in handles.loggers:
+        rlog = log("rbfn_parameters")
+        result.rbfn_t = rlog.sample_times()
+        result.rbfn_parameters = rlog.data().T
+    integrator = simulator.get_integrator()
+    result.stats = {
+        "steps": int(simulator.get_num_steps_taken()),
+        "discrete_updates": int(simulator.get_num_discrete_updates()),
+        "derivative_evaluations": int(integrator.get_num_derivative_evaluations()),
+        "integrator_steps": int(integrator.get_num_steps_taken()),
+    }
+    result.metrics = {
+        **tracking_metrics(t, p, p_d, result.q_a, q_d, tau, window_start_s=s.metric_window_start_s),
+        "max_loop_closure_error_m": float(gaps.max()),
+        "wall_time_s": wall,
+    }
+    return result
+
+
+def simulate(scenario: Scenario, *, progress=None) -> SimulationResult:
+    """Build and run ``scenario``; see :class:`SimulationResult`."""
+    return run(build_diagram(scenario), progress=progress)

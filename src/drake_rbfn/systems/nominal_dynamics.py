@@ -1,0 +1,62 @@
+"""NominalDynamics: the model-based torque of both controllers, with the nominal model."""
+
+from __future__ import annotations
+
+import numpy as np
+from pydrake.systems.framework import BasicVector, LeafSystem
+
+from ..fivebar import FiveBar
+
+
+class NominalDynamics(LeafSystem):
+    """``tau = Ma^(q) vdot_ref + Ca^(q, v) v_ref + Ga^(q)`` with the nominal model.
+
+    One block serves both controllers: the proposed one (eq 16) feeds it the sliding reference
+    (v_ref = v_r, vdot_ref = vdot_r), the computed-torque one (eq 57) feeds it v_ref = v and
+    vdot_ref = vdot_d + Kv Edot + Kp E. Ma^, Ca^, Ga^ come from the general active-joint dynamics
+    of the nominal FiveBar (the URDF with its COM distances scaled), through MultibodyPlant.
+
+    .. pydrake_system::
+
+        name: NominalDynamics
+        input_ports:
+        - q
+        - v
+        - v_ref
+        - vdot_ref
+        output_ports:
+        - tau
+
+    Ports:
+        q (Na): rad, active joint angles.
+        v (Na): rad/s, active joint velocities.
+        v_ref (Na): rad/s, reference velocity multiplying Ca^.
+        vdot_ref (Na): rad/s^2, reference acceleration multiplying Ma^.
+        tau (Na): N m, model torque.
+    """
+
+    def __init__(self, nominal: FiveBar):
+        super().__init__()
+        self._dynamics = nominal.dynamics
+        na = nominal.dynamics.num_active
+        self._q = self.DeclareVectorInputPort("q", na)
+        self._v = self.DeclareVectorInputPort("v", na)
+        self._v_ref = self.DeclareVectorInputPort("v_ref", na)
+        self._vdot_ref = self.DeclareVectorInputPort("vdot_ref", na)
+        self.DeclareVectorOutputPort(
+            "tau",
+            BasicVector(na),
+            self._calc_tau,
+            prerequisites_of_calc={
+                p.ticket() for p in (self._q, self._v, self._v_ref, self._vdot_ref)
+            },
+        )
+
+    def _calc_tau(self, context, output):
+        tau = self._dynamics.inverse_dynamics(
+            self._q.Eval(context),
+            self._v.Eval(context),
+            self._vdot_ref.Eval(context),
+            self._v_ref.Eval(context),
+        )
+        output.SetFromVector(np.asarray(tau))

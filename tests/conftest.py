@@ -1,0 +1,69 @@
+"""Shared fixtures: the paper's five-bar, its nominal model, and random workspace states."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pytest
+
+from drake_rbfn import FiveBar
+
+CIRCLE_CENTRE = np.array([0.066, 0.16])  # m, centre of the paper's circle (SCENARIO.md)
+CIRCLE_RADIUS = 0.05  # m
+SAMPLE_RADIUS = 0.06  # m, a disc slightly larger than the circle
+MAX_SPEED = 3.0  # rad/s, random active velocities in [-MAX_SPEED, MAX_SPEED]
+SEED = 20140137  # fixed seed: Neurocomputing 137 (2014)
+
+
+@dataclass(frozen=True)
+class State:
+    p: np.ndarray  # end-effector point, m
+    q: np.ndarray  # active angles from the package's IK, rad
+    v: np.ndarray  # active velocities, rad/s
+
+
+@pytest.fixture(scope="session")
+def bar() -> FiveBar:
+    """The true plant's model (the paper's parameters)."""
+    return FiveBar.paper()
+
+
+@pytest.fixture(scope="session")
+def nominal() -> FiveBar:
+    """The controllers' nominal model: COM distances scaled by 0.9."""
+    return FiveBar.paper(com_scale=0.9)
+
+
+@pytest.fixture
+def rng() -> np.random.Generator:
+    """A freshly seeded generator per test, so every test is reproducible on its own."""
+    return np.random.default_rng(SEED)
+
+
+def _sample_states(bar: FiveBar, rng: np.random.Generator, n: int) -> list[State]:
+    states: list[State] = []
+    tries = 0
+    while len(states) < n:
+        tries += 1
+        if tries > 20 * n:
+            raise RuntimeError(f"only {len(states)} of {n} disc samples accepted by the IK")
+        radius = SAMPLE_RADIUS * np.sqrt(rng.uniform())  # uniform over the disc's area
+        angle = rng.uniform(0.0, 2.0 * np.pi)
+        p = CIRCLE_CENTRE + radius * np.array([np.cos(angle), np.sin(angle)])
+        try:
+            q = bar.inverse_kinematics(p)
+        except ValueError:
+            continue  # outside the working mode or too near a singularity
+        states.append(State(p=p, q=q, v=rng.uniform(-MAX_SPEED, MAX_SPEED, size=2)))
+    return states
+
+
+@pytest.fixture
+def workspace_states(bar, rng):
+    """``sample(n) -> list[State]``: random accepted workspace points with random velocities."""
+
+    def sample(n: int) -> list[State]:
+        return _sample_states(bar, rng, n)
+
+    return sample

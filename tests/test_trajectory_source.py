@@ -1,0 +1,159 @@
+"""TrajectorySource: ports, outputs against joint_reference, self-consistency over time, a run."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import LogVectorOutput
+
+from drake_rbfn import FiveBar
+from drake_rbfn.systems.trajectory_source import TrajectorySource
+from drake_rbfn.trajectories import CirclePath, LinearPath, joint_reference
+
+LINEAR = LinearPath(start=(0.04, 0.2), end=(0.088, 0.136), duration_s=8.0)
+CIRCLE = CirclePath(center=(0.066, 0.16), radius_m=0.05, angular_rate_rad_s=math.pi)
+OUTPUTS = ("q_d", "v_d", "vdot_d", "p_d")
+
+
+@pytest.fixture(scope="module")
+def kinematics():
+    return FiveBar.paper().kinematics
+
+
+class CountingKinematics:
+    """Delegates to the real kinematics and counts the inverse kinematics solves."""
+
+    def __init__(self, kinematics):
+        self._k = kinematics
+        self.ik_calls = 0
+
+    def inverse_kinematics_full(self, p):
+        self.ik_calls += 1
+        return self._k.inverse_kinematics_full(p)
+
+    def __getattr__(self, name):
+        return getattr(self._k, name)
+
+
+def _outputs(system, context, t):
+    context.SetTime(t)
+    return {name: system.GetOutputPort(name).Eval(context).copy() for name in OUTPUTS}
+
+
+def test_ports_and_sizes(kinematics):
+    system = TrajectorySource(kinematics, CIRCLE)
+    assert system.num_input_ports() == 0
+    assert system.num_output_ports() == 4
+    for name in OUTPUTS:
+        assert system.GetOutputPort(name).size() == 2
+
+
+def test_start_outside_the_workspace_is_rejected(kinematics):
+    far = CirclePath(center=(0.066, 0.16), radius_m=0.12, angular_rate_rad_s=1.0)
+    with pytest.raises(ValueError, match="unreachable"):
+        TrajectorySource(kinematics, far)  # p(0) = (0.066, 0.28) m, beyond reach of chain 1
+
+
+@pytest.mark.parametrize("path", [LINEAR, CIRCLE], ids=["linear", "circle"])
+@pytest.mark.parametrize("t", [0.0, 0.25, 1.3, 4.0, 7.99, 9.5])
+def test_outputs_equal_joint_reference(kinematics, path, t):
+    system = TrajectorySource(kinematics, path)
+    out = _outputs(system, system.CreateDefaultContext(), t)
+    q_d, v_d, vdot_d = joint_reference(kinematics, path, t)
+    # the same function of time: identical floating-point results
+    np.testing.assert_array_equal(out["q_d"], q_d)
+    np.testing.assert_array_equal(out["v_d"], v_d)
+    np.testing.assert_array_equal(out["vdot_d"], vdot_d)
+    np.testing.assert_array_equal(out["p_d"], path.evaluate(t)[0])
+
+
+def test_outputs_follow_time_back_and_forth(kinematics):
+    # the internal cache is keyed on time: revisiting an earlier time gives its own values
+    system = TrajectorySource(kinematics, CIRCLE)
+    context = system.CreateDefaultContext()
+    first = _outputs(system, context, 0.3)
+    second = _outputs(system, context, 0.8)
+    again = _outputs(system, context, 0.3)
+    for name in OUTPUTS:
+        np.testing.assert_array_equal(again[name], first[name])
+        # p_d moves R w 0.5 s = 0.079 m of arc between the two times; every output changes
+        assert np.abs(second[name] - first[name]).max() > 1e-3
+
+
+def test_one_ik_solve_per_time(kinematics):
+    counting = CountingKinematics(kinematics)
+    system = TrajectorySource(counting, CIRCLE)
+    assert counting.ik_calls == 1  # construction evaluates t = 0
+    context = system.CreateDefaultContext()
+    for i, t in enumerate((0.1, 0.2, 0.35)):
+        _outputs(system, context, t)  # all four outputs
+        assert counting.ik_calls == 2 + i
+
+
+def d1(f, t, h):
+    """Fourth-order central first derivative: error h^4/30 |f^(5)| + ~1.5 eps |f| / h."""
+    return (f(t - 2 * h) - 8 * f(t - h) + 8 * f(t + h) - f(t + 2 * h)) / (12 * h)
+
+
+def d2(f, t, h):
+    """Fourth-order central second derivative: error h^4/90 |f^(6)| + ~5 eps |f| / h^2."""
+    return (-f(t - 2 * h) + 16 * f(t - h) - 30 * f(t) + 16 * f(t + h) - f(t + 2 * h)) / (12 * h**2)
+
+
+@pytest.mark.parametrize("path", [LINEAR, CIRCLE], ids=["linear", "circle"])
+@pytest.mark.parametrize("t", [0.4, 1.1, 2.75, 6.2])
+def test_velocity_and_acceleration_are_derivatives_of_position_output(kinematics, path, t):
+    system = TrajectorySource(kinematics, path)
+    context = system.CreateDefaultContext()
+
+    def output_at(name):
+        def f(s):
+            context.SetTime(s)
+            return system.GetOutputPort(name).Eval(context).copy()
+
+        return f
+
+    q = output_at("q_d")
+    h = 1e-3  # s
+    v_d, vdot_d = output_at("v_d")(t), output_at("vdot_d")(t)
+    # Bounds as in test_trajectories: on the circle |q^(5)| ~ 3e2 rad/s^5, |q^(6)| ~ 1e3, so the
+    # velocity stencil errs by ~1e-11 (truncation) + ~1e-12 (rounding), the acceleration
+    # stencil by ~1e-11 + ~1e-8 (rounding of the IK angles over h^2 = 1e-6 s^2).
+    np.testing.assert_allclose(d1(q, t, h), v_d, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(d2(q, t, h), vdot_d, rtol=0, atol=1e-7)
+    # and the task-space output: p_d is the forward kinematics of q_d (closed form, rounding)
+    np.testing.assert_allclose(
+        kinematics.forward_kinematics(q(t)), output_at("p_d")(t), rtol=0, atol=1e-15
+    )
+
+
+def test_simulator_run_of_the_source(kinematics):
+    builder = DiagramBuilder()
+    source = builder.AddNamedSystem("source", TrajectorySource(kinematics, CIRCLE))
+    loggers = {
+        name: LogVectorOutput(source.GetOutputPort(name), builder, publish_period=0.1)
+        for name in OUTPUTS
+    }
+    diagram = builder.Build()
+    simulator = Simulator(diagram)
+    simulator.AdvanceTo(1.0)
+    context = simulator.get_context()
+    assert context.get_time() == 1.0
+    for name, logger in loggers.items():
+        log = logger.FindLog(context)
+        times, data = log.sample_times(), log.data()
+        # periodic publishing every 0.1 s, both ends included
+        np.testing.assert_allclose(times, np.linspace(0.0, 1.0, 11), rtol=0, atol=1e-14)
+        index = OUTPUTS.index(name)
+        for k in range(len(times)):
+            q_d, v_d, vdot_d = joint_reference(kinematics, CIRCLE, times[k])
+            expected = (q_d, v_d, vdot_d, CIRCLE.evaluate(times[k])[0])[index]
+            # the logged value is the output at the logged time, bit for bit
+            np.testing.assert_array_equal(data[:, k], expected)
+    # after half a lap (w t = pi) p_d is at the bottom of the circle
+    p_end = loggers["p_d"].FindLog(context).data()[:, -1]
+    np.testing.assert_allclose(p_end, [0.066, 0.11], rtol=0, atol=1e-15)
