@@ -19,7 +19,7 @@ from importlib import resources
 from pathlib import Path
 
 import numpy as np
-from pydrake.common.yaml import yaml_load_typed
+from pydrake.common.yaml import yaml_dump_typed, yaml_load_typed
 from pydrake.systems.analysis import SimulatorConfig
 
 from .plants import PLANT_KINDS, DisturbanceConfig, FrictionConfig
@@ -125,6 +125,21 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
         raise ValueError(f"{path.name}: {message}") from None
     if not scenario.name:
         scenario.name = path.stem
+    validate_scenario(scenario)
+    return scenario
+
+
+def scenario_to_yaml(scenario: Scenario) -> str:
+    """The scenario as YAML text (every field); :func:`scenario_from_yaml` reads it back."""
+    return yaml_dump_typed(scenario)
+
+
+def scenario_from_yaml(text: str) -> Scenario:
+    """A scenario from YAML text (as written by :func:`scenario_to_yaml`), validated."""
+    try:
+        scenario = yaml_load_typed(schema=Scenario, data=text, defaults=Scenario())
+    except (RuntimeError, ValueError, TypeError) as error:
+        raise ValueError(" ".join(str(error).split())) from None
     validate_scenario(scenario)
     return scenario
 

@@ -10,7 +10,7 @@ from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
 
 from .diagram import DiagramHandles, build_diagram
 from .metrics import tracking_metrics
-from .scenario import Scenario
+from .scenario import Scenario, scenario_from_yaml, scenario_to_yaml
 
 
 @dataclass
@@ -34,6 +34,32 @@ class SimulationResult:
     rbfn_parameters: np.ndarray | None = None  # (M, size) the RbfnBank state
     metrics: dict = field(default_factory=dict)
     stats: dict = field(default_factory=dict)
+
+    def __getstate__(self):
+        # SimulatorConfig (inside the scenario) does not pickle; carry the scenario as YAML.
+        state = dict(self.__dict__)
+        state["scenario"] = scenario_to_yaml(self.scenario)
+        return state
+
+    def __setstate__(self, state):
+        state = dict(state)
+        state["scenario"] = scenario_from_yaml(state["scenario"])
+        self.__dict__.update(state)
+
+    def rbfn_arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(W, c, sigma) over the parameter samples: (M, Na, L), (M, Na, L, 2), (M, Na, L).
+
+        The RbfnBank state layout is [W (Na x L), c (Na x L x 2), sigma (Na x L)], row-major.
+        """
+        if self.rbfn_parameters is None:
+            raise ValueError(f"{self.scenario.name}: the controller has no RBFN bank")
+        x = self.rbfn_parameters
+        na = self.q_a.shape[1]
+        L = x.shape[1] // (4 * na)
+        W = x[:, : na * L].reshape(-1, na, L)
+        c = x[:, na * L : 3 * na * L].reshape(-1, na, L, 2)
+        sigma = x[:, 3 * na * L :].reshape(-1, na, L)
+        return W, c, sigma
 
 
 def _aligned(log, t_ref: np.ndarray) -> np.ndarray:

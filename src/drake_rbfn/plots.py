@@ -1,0 +1,162 @@
+"""The paper's figures (Figs 7-16) from simulation results; used by the CLI and the notebooks.
+
+Every function returns a matplotlib Figure; :func:`save_figure` writes it as PNG and SVG.
+Errors are shown in millimetres, the disturbance onset is marked.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from pathlib import Path
+
+import matplotlib.pyplot as plt
+import numpy as np
+
+CONTROLLER_LABELS = {
+    "ctc": "Computed torque controller",
+    "rbfn_weights": "Proposed (output weights tuned only)",
+    "rbfn_full": "Proposed (fully tuned)",
+}
+CONTROLLER_STYLES = {
+    "ctc": dict(color="tab:red", linestyle="--"),
+    "rbfn_weights": dict(color="tab:green", linestyle="-."),
+    "rbfn_full": dict(color="tab:blue", linestyle="-"),
+}
+# Typical units shown in the parameter figures (1-based, as the paper labels them).
+TYPICAL_UNITS = (1, 7, 13, 19, 25)
+
+
+def _label(result) -> str:
+    return CONTROLLER_LABELS.get(result.scenario.controller.kind, result.scenario.name)
+
+
+def _style(result) -> dict:
+    return CONTROLLER_STYLES.get(result.scenario.controller.kind, {})
+
+
+def _mark_disturbance(ax, result) -> None:
+    d = result.scenario.plant.disturbance
+    if any(d.magnitude_Nm) and 0 <= d.start_time_s <= result.scenario.duration_s:
+        ax.axvline(d.start_time_s, color="0.5", linewidth=0.8, linestyle=":")
+        ax.annotate(
+            "disturbance on",
+            (d.start_time_s, 1.0),
+            xycoords=("data", "axes fraction"),
+            xytext=(3, -12),
+            textcoords="offset points",
+            fontsize=8,
+            color="0.35",
+        )
+
+
+def plot_paths(results: Mapping[str, object], *, title: str = "") -> plt.Figure:
+    """Desired and actual end-effector paths in the XY plane (Figs 7 and 12)."""
+    fig, ax = plt.subplots(figsize=(5.5, 5))
+    first = next(iter(results.values()))
+    ax.plot(first.p_d[:, 0], first.p_d[:, 1], color="k", linewidth=2.5, alpha=0.35,
+            label="Desired trajectory")
+    for result in results.values():
+        ax.plot(result.p[:, 0], result.p[:, 1], linewidth=1.0, label=_label(result),
+                **_style(result))
+    start = first.scenario.initial_point_m
+    ax.plot(*start, "ko", markersize=4)
+    ax.annotate("start", start, xytext=(4, 4), textcoords="offset points", fontsize=8)
+    ax.set_xlabel("X [m]")
+    ax.set_ylabel("Y [m]")
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize=8, loc="best")
+    ax.set_title(title)
+    fig.tight_layout()
+    return fig
+
+
+def plot_errors(results: Mapping[str, object], *, title: str = "") -> plt.Figure:
+    """End-effector tracking errors in X and Y, mm, against time (Figs 8 and 13)."""
+    fig, axes = plt.subplots(2, 1, figsize=(8, 6), sharex=True)
+    for k, (ax, axis) in enumerate(zip(axes, "XY", strict=True)):
+        for result in results.values():
+            error_mm = 1e3 * (result.p[:, k] - result.p_d[:, k])
+            ax.plot(result.t, error_mm, linewidth=0.9, label=_label(result), **_style(result))
+        _mark_disturbance(ax, next(iter(results.values())))
+        ax.set_ylabel(f"{axis}-direction error [mm]")
+        ax.grid(True, alpha=0.3)
+    axes[0].legend(fontsize=8, loc="upper right")
+    axes[-1].set_xlabel("Time [s]")
+    axes[0].set_title(title)
+    fig.tight_layout()
+    return fig
+
+
+def plot_rbfn_parameters(result, which: str, *, units=TYPICAL_UNITS, title: str = "") -> plt.Figure:
+    """Typical weights, centres or variances of RBFN 1 and 2 over time (Figs 9-11, 14-16)."""
+    if result.rbfn_parameters is None:
+        raise ValueError(f"{result.scenario.name}: no RBFN parameters (controller is CTC)")
+    W, c, sigma = result.rbfn_arrays()
+    num_joints = W.shape[1]
+    fig, axes = plt.subplots(1, num_joints, figsize=(10, 4), sharex=True)
+    names = {"weights": "output weights", "centres": "centres", "sigmas": "variances"}
+    if which not in names:
+        raise ValueError(f"which = {which!r}: expected one of {', '.join(names)}")
+    for i, ax in enumerate(np.atleast_1d(axes)):
+        for j in units:
+            if which == "weights":
+                ax.plot(result.rbfn_t, W[:, i, j - 1], label=f"W{i + 1},{j}")
+            elif which == "sigmas":
+                ax.plot(result.rbfn_t, sigma[:, i, j - 1], label=f"σ{i + 1},{j}")
+            else:
+                line = ax.plot(result.rbfn_t, c[:, i, j - 1, 0], label=f"c{i + 1},{j} (e)")[0]
+                ax.plot(result.rbfn_t, c[:, i, j - 1, 1], linestyle="--", color=line.get_color(),
+                        label=f"c{i + 1},{j} (ė)")
+        _mark_disturbance(ax, result)
+        ax.set_xlabel("Time [s]")
+        unit = {"weights": "[N m]", "centres": "[rad, rad/s]", "sigmas": "[-]"}[which]
+        ax.set_ylabel(f"RBFN {i + 1} {names[which]} {unit}")
+        ax.grid(True, alpha=0.3)
+        ax.legend(fontsize=7, ncol=2, loc="best")
+    fig.suptitle(title or f"{result.scenario.name}: {names[which]}")
+    fig.tight_layout()
+    return fig
+
+
+def save_figure(fig: plt.Figure, stem: str | Path) -> list[Path]:
+    """Write ``stem.png`` and ``stem.svg``; returns the paths and closes the figure."""
+    stem = Path(stem)
+    stem.parent.mkdir(parents=True, exist_ok=True)
+    paths = []
+    for ext in ("png", "svg"):
+        path = stem.with_suffix(f".{ext}")
+        fig.savefig(path, dpi=150)
+        paths.append(path)
+    plt.close(fig)
+    return paths
+
+
+def paper_figures(results: Mapping[str, object], out_dir: str | Path) -> list[Path]:
+    """Figs 7-16 of the paper from the six cases' results (keys as in ``PAPER_CASES``)."""
+    out_dir = Path(out_dir)
+    written = []
+    for prefix, numbers in (("linear", (7, 8, 9, 10, 11)), ("circle", (12, 13, 14, 15, 16))):
+        cases = {k: v for k, v in results.items() if k.startswith(prefix + "_")}
+        if not cases:
+            continue
+        path_fig, err_fig, w_fig, c_fig, s_fig = numbers
+        written += save_figure(
+            plot_paths(cases, title=f"Fig. {path_fig}: {prefix} trajectory tracking"),
+            out_dir / f"fig{path_fig:02d}_{prefix}_paths",
+        )
+        written += save_figure(
+            plot_errors(cases, title=f"Fig. {err_fig}: {prefix} tracking errors"),
+            out_dir / f"fig{err_fig:02d}_{prefix}_errors",
+        )
+        full = cases.get(f"{prefix}_full")
+        if full is not None:
+            for number, which in zip((w_fig, c_fig, s_fig), ("weights", "centres", "sigmas"),
+                                     strict=True):
+                written += save_figure(
+                    plot_rbfn_parameters(
+                        full, which, title=f"Fig. {number}: {prefix}, fully tuned, {which}"
+                    ),
+                    out_dir / f"fig{number:02d}_{prefix}_{which}",
+                )
+    return written
