@@ -35,6 +35,10 @@ class CountingKinematics:
         self.ik_calls += 1
         return self._k.inverse_kinematics_full(p)
 
+    def joint_motion(self, p, pdot, pddot):  # one IK solve per call
+        self.ik_calls += 1
+        return self._k.joint_motion(p, pdot, pddot)
+
     def __getattr__(self, name):
         return getattr(self._k, name)
 

@@ -151,7 +151,7 @@ class ActiveJointDynamics:
         H_a, H_p = G[:, self.active_index], G[:, self.passive_index]
         # Least-squares left inverse of H_p (full column rank away from type II singularities);
         # the rows of a planar mechanism's z components are zero and drop out.
-        self._H_p_pinv = np.linalg.solve(H_p.T @ H_p, H_p.T)
+        self._H_p_pinv = _left_inverse(H_p)
         psi = np.zeros((self.plant.num_positions(), self.num_active))
         psi[self.active_index] = np.eye(self.num_active)
         psi[self.passive_index] = -self._H_p_pinv @ H_a
@@ -174,29 +174,27 @@ class ActiveJointDynamics:
         M_O = self.plant.CalcMassMatrix(self.context)
         v_O = psi @ v_a
         tau_g = self.plant.CalcGravityGeneralizedForces(self.context)
-        n = self.plant.num_positions()
-
-        def psidot(hdot_u):  # Psidot w given Hdot_q(v) Psi w
-            out = np.zeros(n)
-            out[self.passive_index] = -H_p_pinv @ hdot_u
-            return out
+        # Psi^T M_O Psidot w = (Psi^T M_O)[:, passive] (-H_p^+ Hdot_q(v) Psi w)
+        psiT_M = psi.T @ M_O
+        psiT_M_p = psiT_M[:, self.passive_index]
 
         Ca_v = None
         if with_Ca_v:
             b, a = self._bias_terms(v_O)
-            Ca_v = psi.T @ (M_O @ psidot(a) + b)
+            Ca_v = psi.T @ b - psiT_M_p @ (H_p_pinv @ a)
         Ca_w = []
         for w in w_list:
-            u = psi @ np.asarray(w, dtype=float)
+            u = psi @ w
             b_plus, a_plus = self._bias_terms(v_O + u)
             b_minus, a_minus = self._bias_terms(v_O - u)
-            C_u = 0.25 * (b_plus - b_minus)
-            hdot_u = 0.25 * (a_plus - a_minus)
-            Ca_w.append(psi.T @ (M_O @ psidot(hdot_u) + C_u))
+            # polarisation of the quadratic bias terms: C_O(v) u and Hdot_q(v) u
+            Ca_w.append(
+                0.25 * (psi.T @ (b_plus - b_minus) - psiT_M_p @ (H_p_pinv @ (a_plus - a_minus)))
+            )
         return {
             "psi": psi,
             "M_O": M_O,
-            "Ma": psi.T @ M_O @ psi,
+            "Ma": psiT_M @ psi,
             "Ga": -psi.T @ tau_g,
             "Ca_v": Ca_v,
             "Ca_w": Ca_w,
@@ -240,3 +238,12 @@ class ActiveJointDynamics:
         M = self.mass_matrix(q_a)
         v_a = np.asarray(v_a, dtype=float)
         return 0.5 * float(v_a @ M @ v_a)
+
+
+def _left_inverse(A: np.ndarray) -> np.ndarray:
+    """(A^T A)^-1 A^T for a full-column-rank A; closed form for two columns (the hot path)."""
+    if A.shape[1] == 2:
+        (a, b), (_, d) = (A.T @ A).tolist()
+        det = a * d - b * b
+        return np.array([[d / det, -b / det], [-b / det, a / det]]) @ A.T
+    return np.linalg.solve(A.T @ A, A.T)

@@ -68,6 +68,7 @@ class FiveBar:
         }
         self.active_index = np.array([self.position_index[n] for n in ACTIVE_JOINTS])
         self.passive_index = np.array([self.position_index[n] for n in PASSIVE_JOINTS])
+        self._passive_order = np.argsort(self.passive_index)
         self.dynamics = ActiveJointDynamics(
             self.plant,
             self.loop_closures,
@@ -100,8 +101,7 @@ class FiveBar:
         """Relative elbow angles (p1, p2) of the closed chain, ordered as the plant's positions."""
         _, theta_p = self.kinematics.forward_kinematics_full(q_a)
         rel = theta_p - np.asarray(q_a, dtype=float)
-        order = np.argsort(self.passive_index)
-        return rel[order]
+        return rel[self._passive_order]
 
     def plant_positions(self, q_a) -> np.ndarray:
         """Full plant configuration q_O (URDF joint angles) of the closed chain at ``q_a``."""

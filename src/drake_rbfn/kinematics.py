@@ -290,3 +290,19 @@ class FiveBarKinematics:
             ]
         )
         return np.array([vp1, vp2]), bias_E
+
+    def joint_motion(self, p, pdot, pddot) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Active-joint (q_a, v_a, vdot_a) of an end-effector motion (p, pdot, pddot).
+
+        Exact inverse kinematics, then ``v_a = J_E^-1 pdot`` and
+        ``vdot_a = J_E^-1 (pddot - Jdot_E v_a)`` (closed-form 2 x 2 solves).
+        """
+        q_a, theta_p = self.inverse_kinematics_full(p)
+        (a, b), (c, d) = self.end_effector_jacobian(q_a, theta_p).tolist()
+        det = a * d - b * c
+        x, y = float(pdot[0]), float(pdot[1])
+        v_a = np.array([(d * x - b * y) / det, (a * y - c * x) / det])
+        _, bias = self.hessian_terms(q_a, theta_p, v_a)
+        x, y = float(pddot[0]) - bias[0], float(pddot[1]) - bias[1]
+        vdot_a = np.array([(d * x - b * y) / det, (a * y - c * x) / det])
+        return q_a, v_a, vdot_a

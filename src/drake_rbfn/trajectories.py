@@ -164,10 +164,4 @@ def joint_reference(
     ``v_d = J_E^-1 pdot_d`` and ``vdot_d = J_E^-1 (pddot_d - Jdot_E v_d)``.
     Raises ``ValueError`` (from the inverse kinematics) when ``p_d(t)`` is outside the workspace.
     """
-    p, pdot, pddot = path.evaluate(t)
-    q_a, theta_p = kinematics.inverse_kinematics_full(p)
-    J_E = kinematics.end_effector_jacobian(q_a, theta_p)
-    v_a = np.linalg.solve(J_E, pdot)
-    _, bias = kinematics.hessian_terms(q_a, theta_p, v_a)
-    vdot_a = np.linalg.solve(J_E, pddot - bias)
-    return q_a, v_a, vdot_a
+    return kinematics.joint_motion(*path.evaluate(t))

@@ -166,6 +166,8 @@ class RbfnBank(LeafSystem):
         self._g2 = np.asarray(config.learning_rate_centres, dtype=float)
         self._g3 = np.asarray(config.learning_rate_sigmas, dtype=float)
         self._tune = bool(config.tune_centres_and_sigmas)
+        # Reused by DoCalcTimeDerivatives (its contents are copied into the derivatives).
+        self._derivative_buffer = np.zeros(4 * self._na * self._L)
 
         self._e = self.DeclareVectorInputPort("e", self._na)
         self._edot = self.DeclareVectorInputPort("edot", self._na)
@@ -228,9 +230,14 @@ class RbfnBank(LeafSystem):
         return np.concatenate([np.ravel(W), np.ravel(c), np.ravel(sigma)]).astype(float)
 
     def _parameters(self, context) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        W, c, sigma = self.unpack(context.get_continuous_state_vector().CopyToVector())
-        bad = ~(sigma > 0)  # also catches NaN
-        if np.any(bad):
+        """Views (W, c, sigma) of one copy of the state; raises if a variance is not > 0."""
+        x = context.get_continuous_state_vector().CopyToVector()
+        n = self._na * self._L
+        W = x[:n].reshape(self._na, self._L)
+        c = x[n : 3 * n].reshape(self._na, self._L, INPUT_DIM)
+        sigma = x[3 * n :].reshape(self._na, self._L)
+        if not sigma.min() > 0:  # also catches NaN
+            bad = ~(sigma > 0)
             i, j = np.argwhere(bad)[0]
             raise RuntimeError(
                 f"RbfnBank variance sigma[joint {i}, unit {j}] = {sigma[i, j]!r} at "
@@ -239,23 +246,27 @@ class RbfnBank(LeafSystem):
             )
         return W, c, sigma
 
-    def _inputs(self, context) -> np.ndarray:
-        return np.stack([self._e.Eval(context), self._edot.Eval(context)], axis=-1)
+    def _activations(self, context, c, sigma) -> np.ndarray:
+        # activations() for x = [e, edot] per joint, without building x (hot path).
+        de = self._e.Eval(context)[:, None] - c[..., 0]
+        dv = self._edot.Eval(context)[:, None] - c[..., 1]
+        return np.exp((de * de + dv * dv) / (-2.0 * sigma * sigma))
 
     def _calc_y(self, context, y):
         W, c, sigma = self._parameters(context)
-        y.SetFromVector(output(W, activations(self._inputs(context), c, sigma)))
+        y.SetFromVector(np.einsum("ij,ij->i", W, self._activations(context, c, sigma)))
 
     def DoCalcTimeDerivatives(self, context, derivatives):
         W, c, sigma = self._parameters(context)
-        R = activations(self._inputs(context), c, sigma)
-        r = np.asarray(self._r.Eval(context), dtype=float)
+        R = self._activations(context, c, sigma)
+        r = self._r.Eval(context)
         abs_r = np.abs(r)
-        dW = -self._g1[:, None] * (R * r[:, None] + abs_r[:, None] * W)
+        n = self._na * self._L
+        out = self._derivative_buffer
+        # (30): dW = -G1 R r - G1 |r| W
+        out[:n] = (-(self._g1 * r)[:, None] * R - (self._g1 * abs_r)[:, None] * W).ravel()
         if self._tune:
-            dc = -(self._g2 * abs_r)[:, None, None] * c
-            dsigma = -(self._g3 * abs_r)[:, None] * sigma
-        else:
-            dc = np.zeros_like(c)
-            dsigma = np.zeros_like(sigma)
-        derivatives.get_mutable_vector().SetFromVector(self.pack(dW, dc, dsigma))
+            out[n : 3 * n] = (-(self._g2 * abs_r)[:, None, None] * c).ravel()  # (31)
+            out[3 * n :] = (-(self._g3 * abs_r)[:, None] * sigma).ravel()  # (32)
+        # weights-only: the centre and variance entries stay zero (set in the constructor)
+        derivatives.get_mutable_vector().SetFromVector(out)
