@@ -131,3 +131,22 @@ def test_reduced_plant_conserves_kinetic_energy(five_bar):
     # RK3 at accuracy 1e-8 keeps the local error ~1e-8; over ~1e3 steps the energy drift stays
     # well below 1e-6 relative. A wrong Ca (non-skew Ma_dot - 2 Ca) drifts by percents.
     assert drift < 1e-6
+
+
+def test_default_coulomb_width_is_stable_in_stick(five_bar):
+    """At rest under a load below Coulomb friction (0.1 < 0.3 N m) the explicit 1 ms step with
+    the default tanh width must not chatter, and must match the continuous reduced plant.
+
+    (With eps = 1e-3 rad/s the SAP velocity flips sign every step; measured, see README.)"""
+    friction = FrictionConfig()
+    load = DisturbanceConfig(magnitude_Nm=[0.1, 0.1], start_time_s=0.0)
+    runs = {
+        plant: run_pd_demo(plant=plant, duration_s=1.0, zero_torque=True, friction=friction,
+                           disturbance=load, bar=five_bar)
+        for plant in ("sap", "reduced")
+    }
+    v = {k: r.v[:, r.active_index][r.t > 0.5] for k, r in runs.items()}
+    assert np.all(np.sign(v["sap"][1:]) == np.sign(v["sap"][:-1]))  # no chatter
+    # tanh creep: v = eps atanh(d / Fc) reduced by the viscous term, ~6e-3 rad/s on both plants
+    np.testing.assert_allclose(v["sap"], v["reduced"], atol=1e-5)
+    assert np.abs(v["sap"]).max() < friction.sign_width_rad_s  # creeping, not sliding

@@ -22,8 +22,9 @@ CONTROLLER_STYLES = {
     "rbfn_weights": dict(color="tab:green", linestyle="-."),
     "rbfn_full": dict(color="tab:blue", linestyle="-"),
 }
-# Typical units shown in the parameter figures (1-based, as the paper labels them).
-TYPICAL_UNITS = (1, 7, 13, 19, 25)
+# Typical units shown in the parameter figures (1-based, as the paper labels them); off the
+# grid diagonal so that the two centre coordinates of a unit differ.
+TYPICAL_UNITS = (2, 9, 13, 20, 24)
 
 
 def _label(result) -> str:

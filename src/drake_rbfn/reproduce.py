@@ -5,6 +5,7 @@ worker builds its own diagram, diagrams do not pickle) and writes
 
 * ``summary.json`` - metrics per case (see :func:`case_summary`),
 * ``summary.md`` - the table,
+* ``analysis.json`` - diagnostics of the RBFN cases (:func:`~drake_rbfn.analysis.rbfn_diagnostics`),
 * ``figures/`` - the paper's Figs 7-16 as PNG and SVG.
 """
 
@@ -19,6 +20,8 @@ from pathlib import Path
 
 import pydrake
 
+from .analysis import rbfn_diagnostics
+from .fivebar import FiveBar
 from .scenario import PAPER_CASES, load_scenario, scenario_from_yaml, scenario_to_yaml
 from .simulate import SimulationResult, simulate
 
@@ -144,11 +147,21 @@ def reproduce(
         "End-effector errors e = p - p_d; RMS and max over [0.5 s, T] unless noted.\n\n"
         + summary_table(summary["cases"])
     )
+    analysis = {}
+    models = {}
+    for name, r in results.items():
+        if r.rbfn_parameters is None:
+            continue
+        scales = (r.scenario.plant.com_scale, r.scenario.controller.nominal_com_scale)
+        if scales not in models:
+            models[scales] = tuple(FiveBar.paper(com_scale=k) for k in scales)
+        analysis[name] = rbfn_diagnostics(r, *models[scales])
+    (out_dir / "analysis.json").write_text(json.dumps(analysis, indent=2) + "\n")
     if figures:
         from .plots import paper_figures
 
         written = paper_figures(results, out_dir / "figures")
         log(f"wrote {len(written)} figure files to {out_dir / 'figures'}")
-    log(f"wrote {out_dir / 'summary.json'} and {out_dir / 'summary.md'}")
+    log(f"wrote {out_dir / 'summary.json'}, {out_dir / 'summary.md'} and analysis.json")
     summary["results"] = results
     return summary
