@@ -49,7 +49,9 @@ def tracking(cases, widths) -> None:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--cases", nargs="*", default=["circle_ctc", "circle_full"])
+    parser.add_argument(
+        "--cases", nargs="*", default=["circle_ctc", "circle_full", "linear_ctc", "linear_full"]
+    )
     args = parser.parse_args()
     stick_test([0.02, 0.01, 0.0075, 0.005, 0.001])
     tracking(args.cases, [0.02, 0.0075, 0.001])

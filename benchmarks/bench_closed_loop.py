@@ -1,0 +1,156 @@
+"""Benchmark: the closed loop against the plant's own cost, block by block.
+
+Run:  python benchmarks/bench_closed_loop.py [--case circle_full] [--duration 10]
+
+Reports, on this machine, in one run:
+* the wall time of the case on the SAP plant (1 ms) and on the reduced plant;
+* the floor: the SAP plant stepped for the same time with zero torque (bare, and with its
+  friction and disturbance blocks), and the ratio closed loop / floor;
+* per Python LeafSystem callback: evaluations per simulated second and exclusive cost per
+  evaluation (us; time inside the callback minus the time of other timed callbacks it
+  triggers through its input ports), so the hot spots are visible.
+
+The per-block timing wraps the callbacks (class attributes patched before the diagram is
+built), which adds ~1 us per call; the wall times above are measured without it.
+"""
+
+import argparse
+import os
+import platform
+import time
+from collections import defaultdict
+
+import numpy as np
+
+from drake_rbfn.demo import run_pd_demo
+from drake_rbfn.scenario import load_scenario
+from drake_rbfn.simulate import simulate
+
+
+def _wall(case: str, plant: str, duration: float) -> tuple[float, dict]:
+    s = load_scenario(case)
+    s.plant.kind = plant
+    s.duration_s = duration
+    r = simulate(s)
+    return r.metrics["wall_time_s"], r.stats
+
+
+def _bare_sap_floor(duration: float) -> float:
+    from pydrake.systems.analysis import Simulator
+    from pydrake.systems.framework import DiagramBuilder
+    from pydrake.systems.primitives import ConstantVectorSource
+
+    from drake_rbfn import FiveBar
+    from drake_rbfn.mechanism import make_discrete_plant
+    from drake_rbfn.plants import initial_state
+
+    bar = FiveBar.paper()
+    builder = DiagramBuilder()
+    plant, _ = make_discrete_plant(builder, bar.urdf_path, time_step_s=1e-3)
+    zero = builder.AddSystem(ConstantVectorSource(np.zeros(2)))
+    builder.Connect(zero.get_output_port(), plant.get_actuation_input_port())
+    diagram = builder.Build()
+    simulator = Simulator(diagram)
+    q, _ = initial_state(bar, [0.066, 0.16])
+    plant.SetPositions(plant.GetMyMutableContextFromRoot(simulator.get_mutable_context()), q)
+    simulator.Initialize()
+    start = time.perf_counter()
+    simulator.AdvanceTo(duration)
+    return time.perf_counter() - start
+
+
+class _Timer:
+    """Exclusive-time accounting for nested callbacks."""
+
+    def __init__(self):
+        self.calls = defaultdict(int)
+        self.exclusive = defaultdict(float)
+        self._stack = []
+
+    def wrap(self, name, function):
+        def timed(*args, **kwargs):
+            start = time.perf_counter()
+            self._stack.append(0.0)
+            try:
+                return function(*args, **kwargs)
+            finally:
+                inner = self._stack.pop()
+                elapsed = time.perf_counter() - start
+                self.calls[name] += 1
+                self.exclusive[name] += elapsed - inner
+                if self._stack:
+                    self._stack[-1] += elapsed
+
+        return timed
+
+
+def _per_block(case: str, plant: str, duration: float) -> None:
+    from drake_rbfn.systems import (
+        computed_torque_reference,
+        disturbance,
+        joint_friction,
+        nominal_dynamics,
+        pd_feedback,
+        rbfn_bank,
+        reduced_plant,
+        sliding_reference,
+        trajectory_source,
+    )
+
+    timer = _Timer()
+    patched = []
+    for module in (trajectory_source, sliding_reference, computed_torque_reference,
+                   nominal_dynamics, rbfn_bank, pd_feedback, joint_friction, disturbance,
+                   reduced_plant):
+        for cls in vars(module).values():
+            if not (isinstance(cls, type) and cls.__module__ == module.__name__):
+                continue
+            for attr, value in list(vars(cls).items()):
+                is_callback = attr.startswith("_calc") or attr == "DoCalcTimeDerivatives"
+                if callable(value) and is_callback:
+                    patched.append((cls, attr, value))
+                    setattr(cls, attr, timer.wrap(f"{cls.__name__}.{attr}", value))
+    try:
+        s = load_scenario(case)
+        s.plant.kind = plant
+        s.duration_s = duration
+        r = simulate(s)
+    finally:
+        for cls, attr, value in patched:
+            setattr(cls, attr, value)
+    print(f"\nper-block cost, {case} on {plant} ({duration} s simulated; "
+          f"{r.stats['integrator_steps']} integrator steps, "
+          f"{r.stats['derivative_evaluations']} derivative evaluations)")
+    print(f"  {'callback':48s} {'evals/sim s':>12s} {'us/eval':>9s} {'share':>7s}")
+    total = sum(timer.exclusive.values())
+    for name in sorted(timer.exclusive, key=timer.exclusive.get, reverse=True):
+        calls = timer.calls[name]
+        print(f"  {name:48s} {calls / duration:12.0f} {1e6 * timer.exclusive[name] / calls:9.1f} "
+              f"{timer.exclusive[name] / r.metrics['wall_time_s']:7.1%}")
+    print(f"  Python callbacks in total: {total:.2f} s of {r.metrics['wall_time_s']:.2f} s wall")
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--case", default="circle_full")
+    parser.add_argument("--duration", type=float, default=10.0)
+    parser.add_argument("--no-reduced", action="store_true", help="skip the reduced plant")
+    args = parser.parse_args()
+    print(f"machine: {platform.machine()}, {os.cpu_count()} cores; python "
+          f"{platform.python_version()}")
+    d = args.duration
+    bare = _bare_sap_floor(d)
+    floor = run_pd_demo(plant="sap", duration_s=d, zero_torque=True).wall_time_s
+    sap, stats = _wall(args.case, "sap", d)
+    print(f"floor: bare SAP plant, zero torque, {d} s: {bare:.2f} s wall")
+    print(f"floor: SAP plant + friction + disturbance, zero torque, {d} s: {floor:.2f} s wall")
+    print(f"{args.case} on SAP (1 ms), {d} s: {sap:.2f} s wall  "
+          f"(x{sap / floor:.1f} the plant floor, x{sap / bare:.1f} the bare plant); {stats}")
+    if not args.no_reduced:
+        reduced, rstats = _wall(args.case, "reduced", d)
+        print(f"{args.case} on the reduced plant, {d} s: {reduced:.2f} s wall; {rstats}")
+    _per_block(args.case, "sap", d)
+
+
+if __name__ == "__main__":
+    main()
