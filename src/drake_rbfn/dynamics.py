@@ -23,6 +23,7 @@ kinematics supplied by the caller (``passive_positions``).
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
+from dataclasses import dataclass
 
 import numpy as np
 from pydrake.multibody.plant import MultibodyPlant
@@ -78,6 +79,9 @@ class ActiveJointDynamics:
         ]
         self._world = world
         self._B = plant.MakeActuationMatrix()
+        self._psi_template = np.zeros((n, self.num_active))
+        self._psi_template[self.active_index] = np.eye(self.num_active)
+        self._config = None
         self._damping = np.zeros(n)
         for k in range(plant.num_joints()):
             joint = plant.get_joint(JointIndex(k))
@@ -93,9 +97,8 @@ class ActiveJointDynamics:
         return q
 
     def set_positions(self, q_a) -> np.ndarray:
-        q_O = self.full_positions(q_a)
-        self.plant.SetPositions(self.context, q_O)
-        return q_O
+        """Set the context to the closed-chain configuration at ``q_a``; returns q_O."""
+        return self._configuration(q_a).q_O.copy()
 
     # ------------------------------------------------------------------ constraint terms
     def constraint_jacobian(self) -> np.ndarray:
@@ -141,21 +144,49 @@ class ActiveJointDynamics:
         return self.plant.CalcBiasTerm(self.context), a
 
     # ------------------------------------------------------------------ main quantities
-    def psi(self, q_a) -> np.ndarray:
-        """Psi = dq_O/dq_a at ``q_a`` (n x num_active); sets the context's positions."""
-        self.set_positions(q_a)
-        return self._psi_here()
+    def _configuration(self, q_a) -> _Configuration:
+        """Position-dependent terms at ``q_a``, cached for repeated calls at the same q_a.
 
-    def _psi_here(self) -> np.ndarray:
+        The cache is checked against the context's positions too, so a caller that set other
+        positions on ``self.context`` in between never gets stale terms.
+        """
+        q_a = np.asarray(q_a, dtype=float)
+        key = q_a.tobytes()
+        c = self._config
+        if c is not None and c.key == key and np.array_equal(
+            self.plant.GetPositions(self.context), c.q_O
+        ):
+            return c
+        q_O = self.full_positions(q_a)
+        self.plant.SetPositions(self.context, q_O)
         G = self.constraint_jacobian()
         H_a, H_p = G[:, self.active_index], G[:, self.passive_index]
         # Least-squares left inverse of H_p (full column rank away from type II singularities);
         # the rows of a planar mechanism's z components are zero and drop out.
-        self._H_p_pinv = _left_inverse(H_p)
-        psi = np.zeros((self.plant.num_positions(), self.num_active))
-        psi[self.active_index] = np.eye(self.num_active)
-        psi[self.passive_index] = -self._H_p_pinv @ H_a
-        return psi
+        H_p_pinv = _left_inverse(H_p)
+        psi = self._psi_template.copy()
+        psi[self.passive_index] = -H_p_pinv @ H_a
+        M_O = self.plant.CalcMassMatrix(self.context)
+        psiT_M = psi.T @ M_O
+        tau_g = self.plant.CalcGravityGeneralizedForces(self.context)
+        c = _Configuration(
+            key=key,
+            q_O=q_O,
+            psi=psi,
+            H_p_pinv=H_p_pinv,
+            M_O=M_O,
+            psiT_M_p=psiT_M[:, self.passive_index],
+            Ma=psiT_M @ psi,
+            Ga=-psi.T @ tau_g,
+        )
+        for array in (q_O, psi, H_p_pinv, M_O, c.psiT_M_p, c.Ma, c.Ga):
+            array.flags.writeable = False  # shared by every call at this configuration
+        self._config = c
+        return c
+
+    def psi(self, q_a) -> np.ndarray:
+        """Psi = dq_O/dq_a at ``q_a`` (n x num_active); sets the context's positions."""
+        return self._configuration(q_a).psi
 
     def terms(
         self, q_a, v_a, w_list: Sequence[np.ndarray] = (), *, with_Ca_v: bool = True
@@ -166,18 +197,10 @@ class ActiveJointDynamics:
         (= Ca(q, v) v; None when ``with_Ca_v`` is False) and ``Ca_w`` (list, Ca(q, v) w for each
         w in ``w_list``).
         """
-        q_a = np.asarray(q_a, dtype=float)
-        v_a = np.asarray(v_a, dtype=float)
-        self.set_positions(q_a)
-        psi = self._psi_here()
-        H_p_pinv = self._H_p_pinv
-        M_O = self.plant.CalcMassMatrix(self.context)
-        v_O = psi @ v_a
-        tau_g = self.plant.CalcGravityGeneralizedForces(self.context)
+        c = self._configuration(q_a)
+        psi, H_p_pinv, psiT_M_p = c.psi, c.H_p_pinv, c.psiT_M_p
+        v_O = psi @ np.asarray(v_a, dtype=float)
         # Psi^T M_O Psidot w = (Psi^T M_O)[:, passive] (-H_p^+ Hdot_q(v) Psi w)
-        psiT_M = psi.T @ M_O
-        psiT_M_p = psiT_M[:, self.passive_index]
-
         Ca_v = None
         if with_Ca_v:
             b, a = self._bias_terms(v_O)
@@ -193,9 +216,9 @@ class ActiveJointDynamics:
             )
         return {
             "psi": psi,
-            "M_O": M_O,
-            "Ma": psiT_M @ psi,
-            "Ga": -psi.T @ tau_g,
+            "M_O": c.M_O,
+            "Ma": c.Ma,
+            "Ga": c.Ga,
             "Ca_v": Ca_v,
             "Ca_w": Ca_w,
             "v_O": v_O,
@@ -203,8 +226,7 @@ class ActiveJointDynamics:
 
     def mass_matrix(self, q_a) -> np.ndarray:
         """Ma(q_a) = Psi^T M_O Psi."""
-        psi = self.psi(q_a)
-        return psi.T @ self.plant.CalcMassMatrix(self.context) @ psi
+        return self._configuration(q_a).Ma.copy()
 
     def coriolis_matrix(self, q_a, v_a) -> np.ndarray:
         """Ca(q_a, v_a) as a matrix (its columns are Ca e_k)."""
@@ -238,6 +260,20 @@ class ActiveJointDynamics:
         M = self.mass_matrix(q_a)
         v_a = np.asarray(v_a, dtype=float)
         return 0.5 * float(v_a @ M @ v_a)
+
+
+@dataclass(frozen=True)
+class _Configuration:
+    """Position-dependent terms of ActiveJointDynamics at one q_a."""
+
+    key: bytes
+    q_O: np.ndarray
+    psi: np.ndarray
+    H_p_pinv: np.ndarray
+    M_O: np.ndarray
+    psiT_M_p: np.ndarray
+    Ma: np.ndarray
+    Ga: np.ndarray
 
 
 def _left_inverse(A: np.ndarray) -> np.ndarray:

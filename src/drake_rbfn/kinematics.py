@@ -13,7 +13,8 @@ Conventions (see ``models/fivebar.urdf`` and SCENARIO.md):
 * Assembly mode (the forward-kinematics branch): E lies to the left of the vector P1 -> P2.
 
 Angle ranges do not wrap inside the workspace: ``theta_a1`` is returned in (0, 2 pi) (it reaches
-~178 deg on the paper's circle) and ``theta_a2`` in (-pi, pi).
+~178 deg on the paper's circle) and ``theta_a2`` in (-pi, pi) for end-effector points above the
+base line (y > 0; below it theta_a2 can reach -3 pi / 2).
 
 Singularities are measured by dimensionless margins in [0, 1]:
 
