@@ -8,7 +8,7 @@ import numpy as np
 from pydrake.systems.framework import BasicVector, LeafSystem
 
 from ..kinematics import FiveBarKinematics
-from ..trajectories import TaskSpacePath, joint_reference
+from ..trajectories import TaskSpacePath
 
 
 class TrajectorySource(LeafSystem):
@@ -60,16 +60,19 @@ class TrajectorySource(LeafSystem):
                 prerequisites_of_calc={self.time_ticket()},
             )
 
-    def values(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """(q_d, v_d, vdot_d, p_d) at time ``t`` (s); copies, safe to modify."""
+    def _values(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         t = float(t)
         cache = self._cache
         if cache is None or cache[0] != t:
-            q_d, v_d, vdot_d = joint_reference(self._kinematics, self._path, t)
-            p_d = np.asarray(self._path.evaluate(t)[0], dtype=float)
-            cache = (t, (q_d, v_d, vdot_d, p_d))
+            p, pdot, pddot = self._path.evaluate(t)
+            q_d, v_d, vdot_d = self._kinematics.joint_motion(p, pdot, pddot)
+            cache = (t, (q_d, v_d, vdot_d, np.asarray(p, dtype=float)))
             self._cache = cache
-        return tuple(x.copy() for x in cache[1])
+        return cache[1]
+
+    def values(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """(q_d, v_d, vdot_d, p_d) at time ``t`` (s); copies, safe to modify."""
+        return tuple(x.copy() for x in self._values(t))
 
     def _calc(self, index: int, context, output) -> None:
-        output.SetFromVector(self.values(context.get_time())[index])
+        output.SetFromVector(self._values(context.get_time())[index])  # SetFromVector copies
