@@ -5,6 +5,7 @@ from .fivebar import FiveBar
 from .kinematics import FiveBarGeometry, FiveBarKinematics, SingularityMargin
 from .scenario import Scenario, load_scenario, paper_scenarios
 from .simulate import SimulationResult, simulate
+from .sweep import SweepSpec, SweepTable, load_sweep_spec, sweep
 
 __all__ = [
     "FiveBar",
@@ -13,9 +14,13 @@ __all__ = [
     "Scenario",
     "SimulationResult",
     "SingularityMargin",
+    "SweepSpec",
+    "SweepTable",
     "build_diagram",
     "load_scenario",
+    "load_sweep_spec",
     "paper_scenarios",
     "simulate",
+    "sweep",
 ]
 __version__ = "0.1.0"

@@ -34,7 +34,8 @@ def _cmd_demo(args) -> int:
 def _cmd_reproduce(args) -> int:
     from .reproduce import reproduce
 
-    summary = reproduce(args.out, plant=args.plant, jobs=args.jobs, figures=not args.no_figures)
+    summary = reproduce(args.out, plant=args.plant, jobs=args.jobs, figures=not args.no_figures,
+                        animate=args.animate)
     print(f"total wall time {summary['total_wall_time_s']:.1f} s")
     print((args.out / "summary.md").read_text())
     return 0
@@ -79,6 +80,126 @@ def _cmd_simulate(args) -> int:
     return 0
 
 
+def _cmd_sweep(args) -> int:
+    import json
+    import os
+    import signal
+
+    from .sweep import PLOT_FILE, expand, load_sweep_spec, sweep
+
+    spec = load_sweep_spec(args.spec)
+    if args.dry_run:
+        runs = expand(spec)
+        print(f"sweep {spec.name}: {len(runs)} runs (validated)")
+        for r in runs:
+            print(f"  {r.run_id}  {r.base}  {json.dumps(r.params)}")
+        return 0
+    if args.workers is not None and args.workers < 1:
+        raise ValueError(f"--workers {args.workers}: expected at least 1")
+    workers = args.workers or os.cpu_count() or 1
+    client = executor = None
+    if args.scheduler:
+        try:
+            from distributed import Client
+        except ImportError:
+            raise ValueError(
+                "--scheduler needs Dask: pip install 'drake_rbfn[dask]'"
+            ) from None
+        try:
+            client = Client(args.scheduler)
+        except OSError as error:
+            raise ValueError(f"cannot reach the Dask scheduler {args.scheduler}: {error}") from None
+        executor = client.get_executor()
+        where = f"the Dask cluster at {args.scheduler}"
+    else:
+        where = f"{workers} local process{'es' if workers > 1 else ''}"
+    print(f"sweep {spec.name} on {where}, results in {args.out}", flush=True)
+
+    def stop(signum, frame):  # SIGTERM (a job scheduler, kill) ends the sweep like Ctrl-C
+        raise KeyboardInterrupt
+
+    previous = signal.signal(signal.SIGTERM, stop)
+    try:
+        table = sweep(spec, executor=executor, workers=workers, out_dir=args.out,
+                      retry_failed=args.retry_failed, progress=True, plot=not args.no_plot,
+                      log=print)
+    except KeyboardInterrupt:
+        print(f"\ninterrupted: the finished runs are in {args.out}; run the same command "
+              "again to resume", file=sys.stderr)
+        return 130
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+        if client is not None:
+            executor.shutdown(wait=False)
+            client.close()
+    c = table.counts()
+    plot = f" and {args.out / PLOT_FILE}" if not args.no_plot and len(table) else ""
+    print(f"{len(table)}/{table.total} runs recorded: {c['ok']} ok, {c['diverged']} diverged, "
+          f"{c['failed']} failed; wrote {table.path}{plot}")
+    if table.lost:
+        print(f"{len(table.lost)} runs got no outcome (worker failures); run the same command "
+              "again to retry them", file=sys.stderr)
+        return 1
+    return 0
+
+
+def _scenario_from_args(args):
+    """The scenario named by ``args.scenario`` with the --plant/--time-step/--duration overrides."""
+    from .scenario import load_scenario, validate_scenario
+
+    scenario = load_scenario(args.scenario)
+    if args.plant:
+        scenario.plant.kind = args.plant
+    if args.time_step:
+        scenario.plant.time_step_s = args.time_step
+    if args.duration:
+        scenario.duration_s = args.duration
+    validate_scenario(scenario)
+    return scenario
+
+
+def _cmd_diagram(args) -> int:
+    from .diagram import build_diagram
+    from .visualization import GRAPHVIZ_INSTALL_HINT, write_diagram
+
+    scenario = _scenario_from_args(args)
+    out = args.out or Path("out") / f"{scenario.name}_diagram.svg"
+    diagram = build_diagram(scenario).diagram
+    written = write_diagram(diagram, out, max_depth=args.max_depth)
+    if written != out:
+        print(f"drake-rbfn: Graphviz's dot was not found, so wrote the Graphviz source {written} "
+              f"instead of {out}; {GRAPHVIZ_INSTALL_HINT}", file=sys.stderr)
+        return 1
+    print(f"wrote {written} (the diagram {diagram.get_name()})")
+    return 0
+
+
+def _cmd_animate(args) -> int:
+    from .visualization import animate
+
+    scenario = _scenario_from_args(args)
+    out = args.out or Path("out") / f"{scenario.name}.html"
+    print(f"animating {scenario.name} ({scenario.controller.kind} on the {scenario.plant.kind} "
+          f"plant, {scenario.duration_s} s) ...", flush=True)
+    path, animation = animate(
+        scenario, out, progress=lambda f: print(f"  {100 * f:3.0f} %", flush=True)
+    )
+    m = animation.result.metrics
+    print(f"  RMS e over window: x {1e3 * m['ee_rms_error_m']['x']:.3f} mm, "
+          f"y {1e3 * m['ee_rms_error_m']['y']:.3f} mm; wall {m['wall_time_s']:.1f} s")
+    print(f"wrote {path} ({path.stat().st_size / 1e6:.1f} MB): a self-contained page, open it "
+          "in a browser (no server or network needed); Open Controls > Animations to replay")
+    return 0
+
+
+def _add_scenario_arguments(parser) -> None:
+    parser.add_argument("scenario", help="scenario name (e.g. circle_full) or YAML file")
+    parser.add_argument("--plant", choices=["sap", "reduced"], default=None)
+    parser.add_argument("--time-step", type=_positive_float, default=None, help="SAP step, s")
+    parser.add_argument("--duration", type=_positive_float, default=None,
+                        help="simulated time, s")
+
+
 def _positive_float(text: str) -> float:
     try:
         value = float(text)
@@ -111,6 +232,8 @@ def make_parser() -> argparse.ArgumentParser:
     rep.add_argument("--plant", choices=["sap", "reduced"], default="sap")
     rep.add_argument("--jobs", type=int, default=None, help="worker processes (default: 2)")
     rep.add_argument("--no-figures", action="store_true", help="skip the figures")
+    rep.add_argument("--animate", action="store_true",
+                     help="also write animations/CASE.html, a Meshcat recording of each case")
     rep.set_defaults(func=_cmd_reproduce)
 
     sim = sub.add_parser(
@@ -122,6 +245,43 @@ def make_parser() -> argparse.ArgumentParser:
     sim.add_argument("--duration", type=_positive_float, default=None, help="simulated time, s")
     sim.add_argument("--out", type=Path, default=Path("out"), help="output folder")
     sim.set_defaults(func=_cmd_simulate)
+
+    swp = sub.add_parser(
+        "sweep",
+        help="run a parameter sweep (a name from scenarios/sweeps/ or a YAML spec); resumable",
+    )
+    swp.add_argument("spec", help="sweep spec: a name (mismatch, disturbance) or a YAML file")
+    swp.add_argument("--out", type=Path, required=True,
+                     help="output folder: results.csv (one row a run), failures.log, summary.png")
+    swp.add_argument("--workers", type=int, default=None,
+                     help="local worker processes (default: the cores; 1 runs in this process)")
+    swp.add_argument("--scheduler", default=None,
+                     help="run on the Dask cluster at this address (e.g. tcp://host:8786)")
+    swp.add_argument("--retry-failed", action="store_true",
+                     help="run the failed and diverged runs again")
+    swp.add_argument("--no-plot", action="store_true", help="skip summary.png")
+    swp.add_argument("--dry-run", action="store_true",
+                     help="list the runs (validated) and exit")
+    swp.set_defaults(func=_cmd_sweep)
+
+    dia = sub.add_parser(
+        "diagram", help="draw the closed-loop diagram of a scenario as SVG (Graphviz's dot)"
+    )
+    _add_scenario_arguments(dia)
+    dia.add_argument("--out", type=Path, default=None,
+                     help="SVG file (default out/SCENARIO_diagram.svg; a .dot name writes the "
+                          "Graphviz source)")
+    dia.add_argument("--max-depth", type=int, default=None,
+                     help="levels of nested diagrams to expand (default: all)")
+    dia.set_defaults(func=_cmd_diagram)
+
+    ani = sub.add_parser(
+        "animate", help="run a scenario and write a self-contained Meshcat recording (HTML)"
+    )
+    _add_scenario_arguments(ani)
+    ani.add_argument("--out", type=Path, default=None,
+                     help="HTML file (default out/SCENARIO.html)")
+    ani.set_defaults(func=_cmd_animate)
     return parser
 
 

@@ -82,10 +82,15 @@ def plot_errors(results: Mapping[str, object], *, title: str = "") -> plt.Figure
         _mark_disturbance(ax, next(iter(results.values())))
         ax.set_ylabel(f"{axis}-direction error [mm]")
         ax.grid(True, alpha=0.3)
-    axes[0].legend(fontsize=8, loc="upper right")
+    # The legend sits above the axes, where it hides neither the start transient nor the
+    # disturbance marker, whatever the run's length.
+    handles, labels = axes[0].get_legend_handles_labels()
+    fig.legend(handles, labels, fontsize=8, loc="upper center", ncol=len(labels),
+               bbox_to_anchor=(0.5, 0.955 if title else 1.0), frameon=False)
     axes[-1].set_xlabel("Time [s]")
-    axes[0].set_title(title)
-    fig.tight_layout()
+    if title:
+        fig.suptitle(title)
+    fig.tight_layout(rect=(0, 0, 1, 0.93 if title else 0.96))
     return fig
 
 
@@ -113,6 +118,7 @@ def plot_rbfn_parameters(result, which: str, *, units=TYPICAL_UNITS, title: str 
         ax.set_xlabel("Time [s]")
         unit = {"weights": "[N m]", "centres": "[rad, rad/s]", "sigmas": "[-]"}[which]
         ax.set_ylabel(f"RBFN {i + 1} {names[which]} {unit}")
+        ax.ticklabel_format(axis="y", useOffset=False)  # values, not offsets from 0.141
         ax.grid(True, alpha=0.3)
         ax.legend(fontsize=7, ncol=2, loc="best")
     fig.suptitle(title or f"{result.scenario.name}: {names[which]}")
@@ -161,3 +167,74 @@ def paper_figures(results: Mapping[str, object], out_dir: str | Path) -> list[Pa
                     out_dir / f"fig{number:02d}_{prefix}_{which}",
                 )
     return written
+
+
+def plot_activation_surface(
+    centres,
+    sigma,
+    weights=None,
+    *,
+    e_range_rad: tuple[float, float] = (-1.5, 1.5),
+    edot_range_rad_s: tuple[float, float] = (-1.5, 1.5),
+    resolution: int = 151,
+    trajectory=None,
+    title: str = "",
+) -> plt.Figure:
+    """One RBF network over its input plane (e, edot): the activations and, given weights, y.
+
+    ``centres`` (L, 2) [rad, rad/s], ``sigma`` (L,) and ``weights`` (L,) [N m] are one joint's
+    parameters (e.g. ``RbfnBank.unpack(x)[k][joint]``). The left panel is the sum of the
+    Gaussian activations sum_j R_j(e, edot) with the centres marked, the right one the network
+    output y = W^T R (N m). ``trajectory`` (N, 2), if given, is drawn over both panels (e.g. a
+    run's (e, edot), to see which units it reaches).
+    """
+    from .systems.rbfn_bank import activations
+
+    centres = np.asarray(centres, dtype=float).reshape(-1, 2)
+    sigma = np.asarray(sigma, dtype=float).reshape(-1)
+    e = np.linspace(*e_range_rad, resolution)
+    edot = np.linspace(*edot_range_rad_s, resolution)
+    E, Edot = np.meshgrid(e, edot)
+    R = activations(np.stack([E, Edot], axis=-1), centres, sigma)  # (res, res, L)
+    panels = [("Σ activations R_j [-]", R.sum(axis=-1), "viridis")]
+    if weights is not None:
+        y = R @ np.asarray(weights, dtype=float).reshape(-1)
+        panels.append(("network output y = Wᵀ R [N m]", y, "coolwarm"))
+    fig, axes = plt.subplots(1, len(panels), figsize=(5.2 * len(panels), 4.4), squeeze=False)
+    for ax, (label, values, cmap) in zip(axes[0], panels, strict=True):
+        mesh = ax.pcolormesh(E, Edot, values, shading="auto", cmap=cmap)
+        fig.colorbar(mesh, ax=ax, label=label)
+        ax.plot(centres[:, 0], centres[:, 1], "k+", markersize=7, label="centres c_j")
+        if trajectory is not None:
+            tr = np.asarray(trajectory, dtype=float)
+            ax.plot(tr[:, 0], tr[:, 1], color="magenta", linewidth=1.2, label="run (e, ė)")
+        ax.set_xlim(*e_range_rad)
+        ax.set_ylim(*edot_range_rad_s)
+        ax.set_xlabel("joint error e [rad]")
+        ax.set_ylabel("error rate ė [rad/s]")
+        ax.set_aspect("equal")
+        ax.legend(fontsize=7, loc="upper right")
+    fig.suptitle(title or "RBF network over its input (e, ė)")
+    fig.tight_layout()
+    return fig
+
+
+def plot_joint_references(t, q_d, v_d, vdot_d, *, title: str = "") -> plt.Figure:
+    """Desired active-joint angles, velocities and accelerations against time (per joint)."""
+    t = np.asarray(t, dtype=float)
+    fig, axes = plt.subplots(3, 1, figsize=(8, 7), sharex=True)
+    rows = (
+        (np.degrees(np.asarray(q_d)), "θ_d [deg]"),
+        (np.asarray(v_d), "θ̇_d [rad/s]"),
+        (np.asarray(vdot_d), "θ̈_d [rad/s²]"),
+    )
+    for ax, (values, label) in zip(axes, rows, strict=True):
+        for i in range(values.shape[1]):
+            ax.plot(t, values[:, i], label=f"active joint a{i + 1}")
+        ax.set_ylabel(label)
+        ax.grid(True, alpha=0.3)
+    axes[0].legend(fontsize=8, loc="best")
+    axes[-1].set_xlabel("Time [s]")
+    axes[0].set_title(title or "Joint references from the task-space path (exact IK)")
+    fig.tight_layout()
+    return fig

@@ -6,7 +6,9 @@ worker builds its own diagram, diagrams do not pickle) and writes
 * ``summary.json`` - metrics per case (see :func:`case_summary`),
 * ``summary.md`` - the table,
 * ``analysis.json`` - diagnostics of the RBFN cases (:func:`~drake_rbfn.analysis.rbfn_diagnostics`),
-* ``figures/`` - the paper's Figs 7-16 as PNG and SVG.
+* ``figures/`` - the paper's Figs 7-16 as PNG and SVG,
+* ``animations/`` (with ``animate=True``) - ``CASE.html``, a self-contained Meshcat recording
+  of each run (:func:`~drake_rbfn.visualization.write_case_animations`).
 """
 
 from __future__ import annotations
@@ -120,6 +122,7 @@ def reproduce(
     log: Callable[[str], None] = print,
     figures: bool = True,
     duration_s: float | None = None,
+    animate: bool = False,
 ) -> dict:
     """Run the paper's six cases on ``plant``; write summary.json, summary.md, figures/."""
     out_dir = Path(out_dir)
@@ -162,6 +165,10 @@ def reproduce(
 
         written = paper_figures(results, out_dir / "figures")
         log(f"wrote {len(written)} figure files to {out_dir / 'figures'}")
+    if animate:  # the runs above, replayed in Meshcat recordings (no new simulation)
+        from .visualization import write_case_animations
+
+        write_case_animations(results, out_dir / "animations", log=log)
     log(f"wrote {out_dir / 'summary.json'}, {out_dir / 'summary.md'} and analysis.json")
     summary["results"] = results
     return summary

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass, field
 
@@ -75,8 +76,33 @@ def _aligned(log, t_ref: np.ndarray) -> np.ndarray:
     return data[index]
 
 
-def run(handles: DiagramHandles, *, progress=None) -> SimulationResult:
-    """Simulate a built diagram from its initial state to the scenario's duration."""
+class SimulationAbortedError(RuntimeError):
+    """Raised by :func:`run` when its ``abort_if`` check gives a reason to stop the run."""
+
+    def __init__(self, reason: str, time_s: float):
+        super().__init__(f"{reason} (stopped at t = {time_s:.6g} s)")
+        self.reason = reason
+        self.time_s = time_s
+
+    def __reduce__(self):  # picklable across worker processes
+        return (type(self), (self.reason, self.time_s))
+
+
+def run(
+    handles: DiagramHandles,
+    *,
+    progress=None,
+    abort_if=None,
+    check_period_s: float | None = None,
+) -> SimulationResult:
+    """Simulate a built diagram from its initial state to the scenario's duration.
+
+    Without ``progress`` and ``abort_if`` the simulator advances in one call. Otherwise it
+    advances in equal chunks (10, or ``ceil(duration / check_period_s)``) and after each one
+    calls ``abort_if(root_context) -> str | None`` (a non-empty string stops the run with
+    :class:`SimulationAbortedError`) and then ``progress(fraction)``. Chunks that end on plant steps
+    leave the SAP plant's results unchanged (bit for bit, measured).
+    """
     s = handles.scenario
     simulator = Simulator(handles.diagram)
     ApplySimulatorConfig(s.simulator, simulator)
@@ -84,12 +110,19 @@ def run(handles: DiagramHandles, *, progress=None) -> SimulationResult:
     handles.set_initial_state(context)
     start = time.perf_counter()
     simulator.Initialize()
-    if progress is None:
+    if progress is None and abort_if is None:
         simulator.AdvanceTo(s.duration_s)
     else:
-        for t_next in np.linspace(0, s.duration_s, 11)[1:]:
+        chunks = 10 if check_period_s is None else max(
+            1, math.ceil(s.duration_s / check_period_s - 1e-9)
+        )
+        for t_next in np.linspace(0, s.duration_s, chunks + 1)[1:]:
             simulator.AdvanceTo(t_next)
-            progress(t_next / s.duration_s)
+            reason = abort_if(context) if abort_if is not None else None
+            if reason:
+                raise SimulationAbortedError(reason, context.get_time())
+            if progress is not None:
+                progress(t_next / s.duration_s)
     wall = time.perf_counter() - start
 
     def log(name):
@@ -135,7 +168,6 @@ def run(handles: DiagramHandles, *, progress=None) -> SimulationResult:
     integrator = simulator.get_integrator()
     result.stats = {
         "steps": int(simulator.get_num_steps_taken()),
-        "discrete_updates": int(simulator.get_num_discrete_updates()),
         "derivative_evaluations": int(integrator.get_num_derivative_evaluations()),
         "integrator_steps": int(integrator.get_num_steps_taken()),
     }
@@ -147,6 +179,11 @@ def run(handles: DiagramHandles, *, progress=None) -> SimulationResult:
     return result
 
 
-def simulate(scenario: Scenario, *, progress=None) -> SimulationResult:
-    """Build and run ``scenario``; see :class:`SimulationResult`."""
-    return run(build_diagram(scenario), progress=progress)
+def simulate(
+    scenario: Scenario, *, progress=None, abort_if=None, check_period_s: float | None = None
+) -> SimulationResult:
+    """Build and run ``scenario``; see :class:`SimulationResult` and :func:`run`."""
+    return run(
+        build_diagram(scenario), progress=progress, abort_if=abort_if,
+        check_period_s=check_period_s,
+    )
