@@ -46,17 +46,9 @@ def _cmd_simulate(args) -> int:
 
     import numpy as np
 
-    from .scenario import load_scenario, validate_scenario
     from .simulate import simulate
 
-    scenario = load_scenario(args.scenario)
-    if args.plant:
-        scenario.plant.kind = args.plant
-    if args.time_step:
-        scenario.plant.time_step_s = args.time_step
-    if args.duration:
-        scenario.duration_s = args.duration
-    validate_scenario(scenario)
+    scenario = _scenario_from_args(args)
     print(f"simulating {scenario.name} ({scenario.controller.kind} on the {scenario.plant.kind} "
           f"plant, {scenario.duration_s} s) ...", flush=True)
     result = simulate(scenario, progress=lambda f: print(f"  {100 * f:3.0f} %", flush=True))

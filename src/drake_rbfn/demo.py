@@ -78,10 +78,7 @@ def run_pd_demo(
     )
     n = handles.num_positions
     na = len(handles.active_index)
-    select = np.zeros((2 * na, 2 * n))
-    for k, i in enumerate(handles.active_index):
-        select[k, i] = 1.0
-        select[na + k, n + i] = 1.0
+    select = handles.active_state_selection()
     selector = builder.AddNamedSystem("active_state", MatrixGain(select))
     builder.Connect(handles.state_port, selector.get_input_port())
     if not zero_torque:

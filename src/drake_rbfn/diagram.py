@@ -97,12 +97,8 @@ def build_diagram(
         friction=s.plant.friction,
         disturbance=s.plant.disturbance,
     )
-    n = plant.num_positions
     na = len(plant.active_index)
-    select = np.zeros((2 * na, 2 * n))
-    for k, i in enumerate(plant.active_index):
-        select[k, i] = 1.0
-        select[na + k, n + i] = 1.0
+    select = plant.active_state_selection()
     systems = {}
 
     def add(name, system):

@@ -66,6 +66,15 @@ class PlantHandles:
     active_index: np.ndarray
     com_scale: float = 1.0
 
+    def active_state_selection(self) -> np.ndarray:
+        """The matrix taking the plant state [q_O; v_O] to the active state [q_a; v_a]."""
+        n, na = self.num_positions, len(self.active_index)
+        select = np.zeros((2 * na, 2 * n))
+        for k, i in enumerate(self.active_index):
+            select[k, i] = 1.0
+            select[na + k, n + i] = 1.0
+        return select
+
     def set_initial_state(self, root_context, q_O, v_O) -> None:
         """Write the plant state (MultibodyPlant layout) into the diagram's ``root_context``.
 
