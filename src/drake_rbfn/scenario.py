@@ -107,26 +107,41 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
     Raises ``ValueError`` with a one-line message for a missing file, unknown keys, wrong
     types or invalid values.
     """
-    path = Path(name_or_path)
-    if not path.suffix:
-        candidate = scenario_dir() / f"{name_or_path}.yaml"
-        if not candidate.exists():
-            raise ValueError(
-                f"scenario {str(name_or_path)!r} not found: expected a YAML path or one of "
-                f"{', '.join(scenario_names())}"
-            )
-        path = candidate
-    if not path.exists():
-        raise ValueError(f"scenario file {str(path)!r} does not exist")
-    try:
-        scenario = yaml_load_typed(schema=Scenario, filename=str(path), defaults=Scenario())
-    except (RuntimeError, ValueError, TypeError) as error:
-        message = " ".join(str(error).split())
-        raise ValueError(f"{path.name}: {message}") from None
+    scenario, path = load_named_yaml(Scenario, name_or_path, scenario_dir(), "scenario")
     if not scenario.name:
         scenario.name = path.stem
     validate_scenario(scenario)
     return scenario
+
+
+def load_named_yaml(schema, name_or_path, folder: Path, what: str, *, text: str | None = None):
+    """``(object, path)``: an instance of the dataclass ``schema`` from YAML.
+
+    ``name_or_path`` is a file path or the stem of a file in ``folder``; with ``text`` the YAML
+    is read from that string instead (path None). Unknown keys, wrong types, a missing file
+    raise a one-line ``ValueError`` naming the file and the field.
+    """
+    path = None
+    if text is None:
+        path = Path(name_or_path)
+        if not path.suffix:
+            candidate = folder / f"{name_or_path}.yaml"
+            if not candidate.exists():
+                names = ", ".join(sorted(p.stem for p in folder.glob("*.yaml")))
+                raise ValueError(
+                    f"{what} {str(name_or_path)!r} not found: expected a YAML path or one of "
+                    f"{names}"
+                )
+            path = candidate
+        if not path.exists():
+            raise ValueError(f"{what} file {str(path)!r} does not exist")
+    source = {"data": text} if text is not None else {"filename": str(path)}
+    try:
+        loaded = yaml_load_typed(schema=schema, defaults=schema(), **source)
+    except (RuntimeError, ValueError, TypeError) as error:
+        message = " ".join(str(error).split())
+        raise ValueError(f"{path.name}: {message}" if path else message) from None
+    return loaded, path
 
 
 def scenario_to_yaml(scenario: Scenario) -> str:
@@ -136,10 +151,7 @@ def scenario_to_yaml(scenario: Scenario) -> str:
 
 def scenario_from_yaml(text: str) -> Scenario:
     """A scenario from YAML text (as written by :func:`scenario_to_yaml`), validated."""
-    try:
-        scenario = yaml_load_typed(schema=Scenario, data=text, defaults=Scenario())
-    except (RuntimeError, ValueError, TypeError) as error:
-        raise ValueError(" ".join(str(error).split())) from None
+    scenario, _ = load_named_yaml(Scenario, None, scenario_dir(), "scenario", text=text)
     validate_scenario(scenario)
     return scenario
 

@@ -64,11 +64,11 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-from pydrake.common.yaml import yaml_load_typed
 
 from .metrics import tracking_metrics
 from .scenario import (
     Scenario,
+    load_named_yaml,
     load_scenario,
     scenario_dir,
     scenario_from_yaml,
@@ -194,21 +194,7 @@ def load_sweep_spec(name_or_path: "str | Path") -> SweepSpec:
     Relative base paths are taken relative to the spec file. The spec is validated (see
     :func:`expand`); errors are one-line ``ValueError``.
     """
-    path = Path(name_or_path)
-    if not path.suffix:
-        candidate = sweep_dir() / f"{name_or_path}.yaml"
-        if not candidate.exists():
-            names = ", ".join(sorted(p.stem for p in sweep_dir().glob("*.yaml")))
-            raise ValueError(
-                f"sweep {str(name_or_path)!r} not found: expected a YAML path or one of {names}"
-            )
-        path = candidate
-    if not path.exists():
-        raise ValueError(f"sweep spec {str(path)!r} does not exist")
-    try:
-        spec = yaml_load_typed(schema=SweepSpec, filename=str(path), defaults=SweepSpec())
-    except (RuntimeError, ValueError, TypeError) as error:
-        raise ValueError(f"{path.name}: {' '.join(str(error).split())}") from None
+    spec, path = load_named_yaml(SweepSpec, name_or_path, sweep_dir(), "sweep spec")
     if not spec.name:
         spec.name = path.stem
     spec.bases = [_resolve_base(b, path.parent) for b in spec.bases]

@@ -64,7 +64,7 @@ class ReducedPlant(LeafSystem):
     def _calc_state(self, context, output):
         x = context.get_continuous_state_vector().CopyToVector()
         q_a, v_a = x[: self._na], x[self._na :]
-        q_O = self._dyn.full_positions(q_a)
+        q_O = self._dyn.set_positions(q_a)  # one kinematics solve, cached for psi below
         v_O = self._dyn.psi(q_a) @ v_a
         output.SetFromVector(np.concatenate([q_O, v_O]))
 
