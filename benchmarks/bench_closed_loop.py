@@ -6,6 +6,10 @@ Reports, on this machine, in one run:
 * the wall time of the case on the SAP plant (1 ms) and on the reduced plant;
 * the floor: the SAP plant stepped for the same time with zero torque (bare, and with its
   friction and disturbance blocks), and the ratio closed loop / floor;
+* the hollow loop: the same diagram with every Python callback of the controller and the
+  friction/disturbance blocks replaced by one that evaluates the same input ports and writes
+  zeros. It is what this block structure costs in pydrake before any arithmetic (Python
+  crossings, input evaluation, the integrator's three stages per plant step);
 * per Python LeafSystem callback: evaluations per simulated second and exclusive cost per
   evaluation (us; time inside the callback minus the time of other timed callbacks it
   triggers through its input ports), so the hot spots are visible.
@@ -84,7 +88,8 @@ class _Timer:
         return timed
 
 
-def _per_block(case: str, plant: str, duration: float) -> None:
+def _callbacks():
+    """(class, attribute, function) of every Python output/derivative callback of the blocks."""
     from drake_rbfn.systems import (
         computed_torque_reference,
         disturbance,
@@ -97,8 +102,7 @@ def _per_block(case: str, plant: str, duration: float) -> None:
         trajectory_source,
     )
 
-    timer = _Timer()
-    patched = []
+    found = []
     for module in (trajectory_source, sliding_reference, computed_torque_reference,
                    nominal_dynamics, rbfn_bank, pd_feedback, joint_friction, disturbance,
                    reduced_plant):
@@ -108,8 +112,49 @@ def _per_block(case: str, plant: str, duration: float) -> None:
             for attr, value in list(vars(cls).items()):
                 is_callback = attr.startswith("_calc") or attr == "DoCalcTimeDerivatives"
                 if callable(value) and is_callback:
-                    patched.append((cls, attr, value))
-                    setattr(cls, attr, timer.wrap(f"{cls.__name__}.{attr}", value))
+                    found.append((cls, attr, value))
+    return found
+
+
+def _hollow(function):
+    """A callback with ``function``'s signature that evaluates every input port, writes zeros."""
+    derivative = function.__name__ == "DoCalcTimeDerivatives"
+
+    def hollow(self, *args):
+        context, output = args[-2], args[-1]
+        for k in range(self.num_input_ports()):
+            port = self.get_input_port(k)
+            if port.HasValue(context):
+                port.Eval(context)
+        if derivative:
+            output.get_mutable_vector().SetZero()
+        else:
+            output.SetZero()
+
+    return hollow
+
+
+def _hollow_loop(case: str, duration: float) -> float:
+    """Wall time of ``case`` on SAP with every Python callback hollowed (see module doc)."""
+    patched = [(cls, attr, value) for cls, attr, value in _callbacks()
+               if cls.__name__ != "ReducedPlant"]
+    for cls, attr, value in patched:
+        setattr(cls, attr, _hollow(value))
+    try:
+        s = load_scenario(case)
+        s.plant.kind = "sap"
+        s.duration_s = duration
+        return simulate(s).metrics["wall_time_s"]
+    finally:
+        for cls, attr, value in patched:
+            setattr(cls, attr, value)
+
+
+def _per_block(case: str, plant: str, duration: float) -> None:
+    timer = _Timer()
+    patched = _callbacks()
+    for cls, attr, value in patched:
+        setattr(cls, attr, timer.wrap(f"{cls.__name__}.{attr}", value))
     try:
         s = load_scenario(case)
         s.plant.kind = plant
@@ -146,6 +191,9 @@ def main() -> None:
     print(f"floor: SAP plant + friction + disturbance, zero torque, {d} s: {floor:.2f} s wall")
     print(f"{args.case} on SAP (1 ms), {d} s: {sap:.2f} s wall  "
           f"(x{sap / floor:.1f} the plant floor, x{sap / bare:.1f} the bare plant); {stats}")
+    hollow = _hollow_loop(args.case, d)
+    print(f"{args.case} hollowed (same diagram, Python callbacks evaluate their inputs and "
+          f"write zeros), {d} s: {hollow:.2f} s wall (x{hollow / floor:.1f} the plant floor)")
     if not args.no_reduced:
         reduced, rstats = _wall(args.case, "reduced", d)
         print(f"{args.case} on the reduced plant, {d} s: {reduced:.2f} s wall; {rstats}")

@@ -79,6 +79,8 @@ class ActiveJointDynamics:
         ]
         self._world = world
         self._B = plant.MakeActuationMatrix()
+        self._active_then_passive = np.concatenate([self.active_index, self.passive_index])
+        self._positions_from_active_then_passive = np.argsort(self._active_then_passive)
         self._psi_template = np.zeros((n, self.num_active))
         self._psi_template[self.active_index] = np.eye(self.num_active)
         self._config = None
@@ -91,10 +93,9 @@ class ActiveJointDynamics:
     # ------------------------------------------------------------------ configuration
     def full_positions(self, q_a) -> np.ndarray:
         """Open-chain positions q_O of the closed chain at active positions ``q_a``."""
-        q = np.empty(self.plant.num_positions())
-        q[self.active_index] = q_a
-        q[self.passive_index] = self._passive_positions(np.asarray(q_a, dtype=float))
-        return q
+        q_a = np.asarray(q_a, dtype=float)
+        q = np.concatenate((q_a, self._passive_positions(q_a)))
+        return q[self._positions_from_active_then_passive]
 
     def set_positions(self, q_a) -> np.ndarray:
         """Set the context to the closed-chain configuration at ``q_a``; returns q_O."""
@@ -111,8 +112,9 @@ class ActiveJointDynamics:
             J_Q = self.plant.CalcJacobianTranslationalVelocity(
                 self.context, JacobianWrtVariable.kV, frame_B, p_BQ, self._world, self._world
             )
-            rows.append(J_P - J_Q)
-        return np.vstack(rows)
+            J_P -= J_Q
+            rows.append(J_P)
+        return rows[0] if len(rows) == 1 else np.vstack(rows)
 
     def loop_closure_error(self, q_O) -> np.ndarray:
         """H(q_O), m: the separation of each ball constraint's two points (3 per loop)."""
@@ -135,8 +137,9 @@ class ActiveJointDynamics:
             a_Q = self.plant.CalcBiasTranslationalAcceleration(
                 self.context, JacobianWrtVariable.kV, frame_B, p_BQ, self._world, self._world
             )
-            out.append((a_P - a_Q).ravel())
-        return np.concatenate(out)
+            a_P -= a_Q
+            out.append(a_P.ravel())
+        return out[0] if len(out) == 1 else np.concatenate(out)
 
     def _bias_terms(self, v_O) -> tuple[np.ndarray, np.ndarray]:
         """(b(v), Jdot_H v) = (C_O(v) v, constraint bias acceleration) at velocity ``v_O``."""
@@ -159,15 +162,18 @@ class ActiveJointDynamics:
             return c
         q_O = self.full_positions(q_a)
         self.plant.SetPositions(self.context, q_O)
-        G = self.constraint_jacobian()
-        H_a, H_p = G[:, self.active_index], G[:, self.passive_index]
+        G = self.constraint_jacobian()[:, self._active_then_passive]
+        na = self.num_active
+        H_a, H_p = G[:, :na], G[:, na:]
         # Least-squares left inverse of H_p (full column rank away from type II singularities);
         # the rows of a planar mechanism's z components are zero and drop out.
         H_p_pinv = _left_inverse(H_p)
         psi = self._psi_template.copy()
-        psi[self.passive_index] = -H_p_pinv @ H_a
+        psi[self.passive_index] = H_p_pinv @ H_a
+        psi[self.passive_index] *= -1.0
         M_O = self.plant.CalcMassMatrix(self.context)
         psiT_M = psi.T @ M_O
+        psiT_M_p = psiT_M[:, self.passive_index]
         tau_g = self.plant.CalcGravityGeneralizedForces(self.context)
         c = _Configuration(
             key=key,
@@ -175,11 +181,12 @@ class ActiveJointDynamics:
             psi=psi,
             H_p_pinv=H_p_pinv,
             M_O=M_O,
-            psiT_M_p=psiT_M[:, self.passive_index],
+            psiT_M_p=psiT_M_p,
+            psiT_M_Hdot=psiT_M_p @ H_p_pinv,
             Ma=psiT_M @ psi,
             Ga=-psi.T @ tau_g,
         )
-        for array in (q_O, psi, H_p_pinv, M_O, c.psiT_M_p, c.Ma, c.Ga):
+        for array in (q_O, psi, H_p_pinv, M_O, psiT_M_p, c.psiT_M_Hdot, c.Ma, c.Ga):
             array.flags.writeable = False  # shared by every call at this configuration
         self._config = c
         return c
@@ -198,22 +205,14 @@ class ActiveJointDynamics:
         w in ``w_list``).
         """
         c = self._configuration(q_a)
-        psi, H_p_pinv, psiT_M_p = c.psi, c.H_p_pinv, c.psiT_M_p
+        psi = c.psi
         v_O = psi @ np.asarray(v_a, dtype=float)
         # Psi^T M_O Psidot w = (Psi^T M_O)[:, passive] (-H_p^+ Hdot_q(v) Psi w)
         Ca_v = None
         if with_Ca_v:
             b, a = self._bias_terms(v_O)
-            Ca_v = psi.T @ b - psiT_M_p @ (H_p_pinv @ a)
-        Ca_w = []
-        for w in w_list:
-            u = psi @ w
-            b_plus, a_plus = self._bias_terms(v_O + u)
-            b_minus, a_minus = self._bias_terms(v_O - u)
-            # polarisation of the quadratic bias terms: C_O(v) u and Hdot_q(v) u
-            Ca_w.append(
-                0.25 * (psi.T @ (b_plus - b_minus) - psiT_M_p @ (H_p_pinv @ (a_plus - a_minus)))
-            )
+            Ca_v = psi.T @ b - c.psiT_M_Hdot @ a
+        Ca_w = [self._coriolis_times(c, v_O, np.asarray(w, dtype=float)) for w in w_list]
         return {
             "psi": psi,
             "M_O": c.M_O,
@@ -223,6 +222,21 @@ class ActiveJointDynamics:
             "Ca_w": Ca_w,
             "v_O": v_O,
         }
+
+    def _coriolis_times(self, c: _Configuration, v_O: np.ndarray, w: np.ndarray) -> np.ndarray:
+        """Ca(q, v) w at configuration ``c`` and open-chain velocity ``v_O``.
+
+        Polarisation of the quadratic bias terms: C_O(v) u and Hdot_q(v) u with u = Psi w.
+        """
+        u = c.psi @ w
+        b_plus, a_plus = self._bias_terms(v_O + u)
+        b_minus, a_minus = self._bias_terms(v_O - u)
+        b_plus -= b_minus
+        a_plus -= a_minus
+        Ca_w = c.psi.T @ b_plus
+        Ca_w -= c.psiT_M_Hdot @ a_plus
+        Ca_w *= 0.25
+        return Ca_w
 
     def mass_matrix(self, q_a) -> np.ndarray:
         """Ma(q_a) = Psi^T M_O Psi."""
@@ -240,8 +254,12 @@ class ActiveJointDynamics:
 
     def inverse_dynamics(self, q_a, v_a, vdot_ref, v_ref) -> np.ndarray:
         """Ma(q) vdot_ref + Ca(q, v) v_ref + Ga(q): the model torque of the controllers."""
-        t = self.terms(q_a, v_a, [v_ref], with_Ca_v=False)
-        return t["Ma"] @ np.asarray(vdot_ref, dtype=float) + t["Ca_w"][0] + t["Ga"]
+        c = self._configuration(q_a)
+        v_O = c.psi @ np.asarray(v_a, dtype=float)
+        tau = self._coriolis_times(c, v_O, np.asarray(v_ref, dtype=float))
+        tau += c.Ma @ np.asarray(vdot_ref, dtype=float)
+        tau += c.Ga
+        return tau
 
     def forward_dynamics(self, q_a, v_a, u, generalized_force=None) -> np.ndarray:
         """vdot_a of the closed chain under actuation ``u`` and open-chain forces.
@@ -272,6 +290,8 @@ class _Configuration:
     H_p_pinv: np.ndarray
     M_O: np.ndarray
     psiT_M_p: np.ndarray
+    # (Psi^T M_O)[:, passive] H_p^+; times Hdot_q(v) Psi w it gives -Psi^T M_O Psidot w
+    psiT_M_Hdot: np.ndarray
     Ma: np.ndarray
     Ga: np.ndarray
 

@@ -5,12 +5,11 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 import numpy as np
-from pydrake.systems.framework import BasicVector, LeafSystem
 
-from .sliding_reference import _positive_gains
+from .linear_map import LinearMap, positive_gains
 
 
-class ComputedTorqueReference(LeafSystem):
+class ComputedTorqueReference(LinearMap):
     """Reference velocity and acceleration that turn ``NominalDynamics`` into eq 57.
 
     With ``v_ref = v`` and ``vdot_ref = vdot_d + Kv Edot + Kp E`` (``E = q_d - q``), the nominal
@@ -42,41 +41,30 @@ class ComputedTorqueReference(LeafSystem):
         edot (Na): rad/s, ``v - v_d`` (for logging).
 
     ``Kp`` (1/s^2) and ``Kv`` (1/s) are diagonal, per joint, all > 0. Each output depends only
-    on the inputs in its formula.
+    on the inputs in its formula. Built from Drake primitives (:class:`LinearMap`), so
+    evaluating it runs no Python.
     """
 
     def __init__(self, Kp: Sequence[float], Kv: Sequence[float]):
-        super().__init__()
-        self._Kp = _positive_gains("ComputedTorqueReference", "Kp", Kp)
-        self._Kv = _positive_gains("ComputedTorqueReference", "Kv", Kv)
-        n = self._Kp.size
-        if self._Kv.size != n:
+        Kp = positive_gains("ComputedTorqueReference", "Kp", Kp)
+        Kv = positive_gains("ComputedTorqueReference", "Kv", Kv)
+        if Kv.size != Kp.size:
             raise ValueError(
-                f"ComputedTorqueReference Kv = {self._Kv.tolist()!r}: expected {n} gains, "
+                f"ComputedTorqueReference Kv = {Kv.tolist()!r}: expected {Kp.size} gains, "
                 f"one per joint as in Kp"
             )
-        self._q = self.DeclareVectorInputPort("q", n)
-        self._v = self.DeclareVectorInputPort("v", n)
-        self._q_d = self.DeclareVectorInputPort("q_d", n)
-        self._v_d = self.DeclareVectorInputPort("v_d", n)
-        self._vdot_d = self.DeclareVectorInputPort("vdot_d", n)
-        outputs = (
-            ("v_ref", self._calc_v_ref, (self._v,)),
-            (
-                "vdot_ref",
-                self._calc_vdot_ref,
-                (self._q, self._v, self._q_d, self._v_d, self._vdot_d),
+        # E = q_d - q = -e and Edot = -edot
+        super().__init__(
+            inputs=("q", "v", "q_d", "v_d", "vdot_d"),
+            size=Kp.size,
+            outputs=(
+                ("v_ref", (("v", 1.0),)),
+                ("e", (("q", 1.0), ("q_d", -1.0))),
+                ("edot", (("v", 1.0), ("v_d", -1.0))),
+                ("vdot_ref", (("vdot_d", 1.0), ("edot", -Kv), ("e", -Kp))),
             ),
-            ("e", self._calc_e, (self._q, self._q_d)),
-            ("edot", self._calc_edot, (self._v, self._v_d)),
         )
-        for name, calc, inputs in outputs:
-            self.DeclareVectorOutputPort(
-                name,
-                BasicVector(n),
-                calc,
-                prerequisites_of_calc={port.ticket() for port in inputs},
-            )
+        self._Kp, self._Kv = Kp, Kv
 
     @property
     def Kp(self) -> np.ndarray:
@@ -87,26 +75,3 @@ class ComputedTorqueReference(LeafSystem):
     def Kv(self) -> np.ndarray:
         """The per-joint velocity gains (1/s), a copy."""
         return self._Kv.copy()
-
-    def _e(self, context) -> np.ndarray:
-        return self._q.Eval(context) - self._q_d.Eval(context)
-
-    def _edot(self, context) -> np.ndarray:
-        return self._v.Eval(context) - self._v_d.Eval(context)
-
-    def _calc_v_ref(self, context, output):
-        output.SetFromVector(self._v.Eval(context))
-
-    def _calc_vdot_ref(self, context, output):
-        # E = q_d - q = -e and Edot = -edot
-        output.SetFromVector(
-            self._vdot_d.Eval(context)
-            - self._Kv * self._edot(context)
-            - self._Kp * self._e(context)
-        )
-
-    def _calc_e(self, context, output):
-        output.SetFromVector(self._e(context))
-
-    def _calc_edot(self, context, output):
-        output.SetFromVector(self._edot(context))

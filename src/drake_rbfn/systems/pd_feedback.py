@@ -7,7 +7,7 @@ from collections.abc import Sequence
 import numpy as np
 from pydrake.systems.framework import BasicVector, LeafSystem
 
-from .sliding_reference import _positive_gains
+from .linear_map import positive_gains
 
 
 class PdFeedback(LeafSystem):
@@ -31,7 +31,7 @@ class PdFeedback(LeafSystem):
 
     def __init__(self, K: Sequence[float]):
         super().__init__()
-        self._K = _positive_gains("PdFeedback", "K", K)
+        self._K = positive_gains("PdFeedback", "K", K)
         n = self._K.size
         self._r = self.DeclareVectorInputPort("r", n)
         self.DeclareVectorOutputPort(

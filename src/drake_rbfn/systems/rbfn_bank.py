@@ -233,28 +233,38 @@ class RbfnBank(LeafSystem):
         """Views (W, c, sigma) of one copy of the state; raises if a variance is not > 0."""
         x = context.get_continuous_state_vector().CopyToVector()
         n = self._na * self._L
-        W = x[:n].reshape(self._na, self._L)
-        c = x[n : 3 * n].reshape(self._na, self._L, INPUT_DIM)
         sigma = x[3 * n :].reshape(self._na, self._L)
         if not sigma.min() > 0:  # also catches NaN
-            bad = ~(sigma > 0)
-            i, j = np.argwhere(bad)[0]
-            raise RuntimeError(
-                f"RbfnBank variance sigma[joint {i}, unit {j}] = {sigma[i, j]!r} at "
-                f"t = {context.get_time()!r} s: variances must stay > 0 "
-                f"({int(np.count_nonzero(bad))} non-positive)"
-            )
+            self._raise_bad_sigma(context, sigma)
+        W = x[:n].reshape(self._na, self._L)
+        c = x[n : 3 * n].reshape(self._na, self._L, INPUT_DIM)
         return W, c, sigma
+
+    @staticmethod
+    def _raise_bad_sigma(context, sigma: np.ndarray) -> None:
+        bad = ~(sigma > 0)
+        i, j = np.argwhere(bad)[0]
+        raise RuntimeError(
+            f"RbfnBank variance sigma[joint {i}, unit {j}] = {sigma[i, j]!r} at "
+            f"t = {context.get_time()!r} s: variances must stay > 0 "
+            f"({int(np.count_nonzero(bad))} non-positive)"
+        )
 
     def _activations(self, context, c, sigma) -> np.ndarray:
         # activations() for x = [e, edot] per joint, without building x (hot path).
         de = self._e.Eval(context)[:, None] - c[..., 0]
         dv = self._edot.Eval(context)[:, None] - c[..., 1]
-        return np.exp((de * de + dv * dv) / (-2.0 * sigma * sigma))
+        de *= de
+        dv *= dv
+        de += dv
+        de /= sigma * sigma * -2.0
+        return np.exp(de, out=de)
 
     def _calc_y(self, context, y):
         W, c, sigma = self._parameters(context)
-        y.SetFromVector(np.einsum("ij,ij->i", W, self._activations(context, c, sigma)))
+        R = self._activations(context, c, sigma)
+        R *= W
+        y.SetFromVector(R.sum(axis=1))
 
     def DoCalcTimeDerivatives(self, context, derivatives):
         W, c, sigma = self._parameters(context)
@@ -263,8 +273,10 @@ class RbfnBank(LeafSystem):
         abs_r = np.abs(r)
         n = self._na * self._L
         out = self._derivative_buffer
-        # (30): dW = -G1 R r - G1 |r| W
-        out[:n] = (-(self._g1 * r)[:, None] * R - (self._g1 * abs_r)[:, None] * W).ravel()
+        # (30): dW = -G1 R r - G1 |r| W, in place in R
+        R *= (-self._g1 * r)[:, None]
+        R -= (self._g1 * abs_r)[:, None] * W
+        out[:n] = R.ravel()
         if self._tune:
             out[n : 3 * n] = (-(self._g2 * abs_r)[:, None, None] * c).ravel()  # (31)
             out[3 * n :] = (-(self._g3 * abs_r)[:, None] * sigma).ravel()  # (32)
