@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+import time
 from pathlib import Path
 
 
@@ -34,9 +35,11 @@ def _cmd_demo(args) -> int:
 def _cmd_reproduce(args) -> int:
     from .reproduce import reproduce
 
+    start = time.perf_counter()
     summary = reproduce(args.out, plant=args.plant, jobs=args.jobs, figures=not args.no_figures,
                         animate=args.animate)
-    print(f"total wall time {summary['total_wall_time_s']:.1f} s")
+    print(f"wall time: simulations {summary['total_wall_time_s']:.1f} s, "
+          f"whole command {time.perf_counter() - start:.1f} s")
     print((args.out / "summary.md").read_text())
     return 0
 

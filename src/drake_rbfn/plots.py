@@ -120,7 +120,10 @@ def plot_rbfn_parameters(result, which: str, *, units=TYPICAL_UNITS, title: str 
         ax.set_ylabel(f"RBFN {i + 1} {names[which]} {unit}")
         ax.ticklabel_format(axis="y", useOffset=False)  # values, not offsets from 0.141
         ax.grid(True, alpha=0.3)
-        ax.legend(fontsize=7, ncol=2, loc="best")
+        # below the axes: it hides no curve and no marker (and is placed without the slow
+        # search of loc="best" over every sample)
+        ax.legend(fontsize=7, ncol=len(units), loc="upper center", bbox_to_anchor=(0.5, -0.16),
+                  frameon=False, columnspacing=1.0, handlelength=1.5)
     fig.suptitle(title or f"{result.scenario.name}: {names[which]}")
     fig.tight_layout()
     return fig
@@ -139,33 +142,46 @@ def save_figure(fig: plt.Figure, stem: str | Path) -> list[Path]:
     return paths
 
 
+PAPER_FIGURES = {"linear": (7, 8, 9, 10, 11), "circle": (12, 13, 14, 15, 16)}
+
+
+def family_figures(prefix: str, cases: Mapping[str, object], out_dir: str | Path) -> list[Path]:
+    """The paper's five figures of one path (``prefix`` 'linear' or 'circle') from its cases."""
+    out_dir = Path(out_dir)
+    path_fig, err_fig, w_fig, c_fig, s_fig = PAPER_FIGURES[prefix]
+    written = save_figure(
+        plot_paths(cases, title=f"Fig. {path_fig}: {prefix} trajectory tracking"),
+        out_dir / f"fig{path_fig:02d}_{prefix}_paths",
+    )
+    written += save_figure(
+        plot_errors(cases, title=f"Fig. {err_fig}: {prefix} tracking errors"),
+        out_dir / f"fig{err_fig:02d}_{prefix}_errors",
+    )
+    full = cases.get(f"{prefix}_full")
+    if full is not None:
+        for number, which in zip((w_fig, c_fig, s_fig), ("weights", "centres", "sigmas"),
+                                 strict=True):
+            written += save_figure(
+                plot_rbfn_parameters(
+                    full, which, title=f"Fig. {number}: {prefix}, fully tuned, {which}"
+                ),
+                out_dir / f"fig{number:02d}_{prefix}_{which}",
+            )
+    return written
+
+
+def family_cases(results: Mapping[str, object], prefix: str) -> dict:
+    """The cases of ``results`` on the path ``prefix`` (keys ``prefix_*``), in order."""
+    return {k: v for k, v in results.items() if k.startswith(prefix + "_")}
+
+
 def paper_figures(results: Mapping[str, object], out_dir: str | Path) -> list[Path]:
     """Figs 7-16 of the paper from the six cases' results (keys as in ``PAPER_CASES``)."""
-    out_dir = Path(out_dir)
     written = []
-    for prefix, numbers in (("linear", (7, 8, 9, 10, 11)), ("circle", (12, 13, 14, 15, 16))):
-        cases = {k: v for k, v in results.items() if k.startswith(prefix + "_")}
-        if not cases:
-            continue
-        path_fig, err_fig, w_fig, c_fig, s_fig = numbers
-        written += save_figure(
-            plot_paths(cases, title=f"Fig. {path_fig}: {prefix} trajectory tracking"),
-            out_dir / f"fig{path_fig:02d}_{prefix}_paths",
-        )
-        written += save_figure(
-            plot_errors(cases, title=f"Fig. {err_fig}: {prefix} tracking errors"),
-            out_dir / f"fig{err_fig:02d}_{prefix}_errors",
-        )
-        full = cases.get(f"{prefix}_full")
-        if full is not None:
-            for number, which in zip((w_fig, c_fig, s_fig), ("weights", "centres", "sigmas"),
-                                     strict=True):
-                written += save_figure(
-                    plot_rbfn_parameters(
-                        full, which, title=f"Fig. {number}: {prefix}, fully tuned, {which}"
-                    ),
-                    out_dir / f"fig{number:02d}_{prefix}_{which}",
-                )
+    for prefix in PAPER_FIGURES:
+        cases = family_cases(results, prefix)
+        if cases:
+            written += family_figures(prefix, cases, out_dir)
     return written
 
 

@@ -17,13 +17,14 @@ import json
 import os
 import time
 from collections.abc import Callable
-from concurrent.futures import ProcessPoolExecutor, as_completed
+from concurrent.futures import Executor, ProcessPoolExecutor, as_completed
 from pathlib import Path
 
 import pydrake
 
 from .analysis import rbfn_diagnostics
 from .fivebar import FiveBar
+from .plots import PAPER_FIGURES, family_cases, family_figures, paper_figures
 from .scenario import PAPER_CASES, load_scenario, scenario_from_yaml, scenario_to_yaml
 from .simulate import SimulationResult, simulate
 
@@ -79,38 +80,58 @@ def _run_case(scenario_yaml: str) -> SimulationResult:
     return simulate(scenario_from_yaml(scenario_yaml))
 
 
+def expected_cost(scenario) -> float:
+    """A relative cost estimate of simulating ``scenario``, for longest-first scheduling.
+
+    Simulated seconds, doubled for the RBFN controllers (their continuous state costs three
+    derivative evaluations per plant step; measured ~1.8x a computed-torque run).
+    """
+    return scenario.duration_s * (1.0 if scenario.controller.kind == "ctc" else 2.0)
+
+
 def run_cases(
     scenarios: dict,
     *,
     jobs: int = 1,
     log: Callable[[str], None] = print,
+    pool: Executor | None = None,
+    on_result: Callable[[str, SimulationResult], None] | None = None,
 ) -> dict[str, SimulationResult]:
-    """Simulate each scenario; results keyed like ``scenarios`` (in that order)."""
+    """Simulate each scenario; results keyed like ``scenarios`` (in that order).
+
+    With ``jobs > 1`` (or a given process ``pool``) the cases run in worker processes, the
+    most expensive first (:func:`expected_cost`) so that the workers finish together.
+    ``on_result(name, result)`` is called in this process as each case completes.
+    """
     results = {}
     start = time.perf_counter()
     total = len(scenarios)
 
     def report(name, result):
+        results[name] = result
         m = result.metrics
         log(
             f"[{len(results)}/{total}] {name}: RMS e = "
             f"({1e3 * m['ee_rms_error_m']['x']:.3f}, {1e3 * m['ee_rms_error_m']['y']:.3f}) mm, "
             f"{m['wall_time_s']:.1f} s (elapsed {time.perf_counter() - start:.0f} s)"
         )
+        if on_result is not None:
+            on_result(name, result)
 
-    if jobs <= 1:
+    if pool is None and jobs <= 1:
         for name, scenario in scenarios.items():
-            results[name] = simulate(scenario)
-            report(name, results[name])
-    else:
-        with ProcessPoolExecutor(max_workers=jobs) as pool:
-            futures = {
-                pool.submit(_run_case, scenario_to_yaml(s)): name for name, s in scenarios.items()
-            }
-            for future in as_completed(futures):
-                name = futures[future]
-                results[name] = future.result()
-                report(name, results[name])
+            report(name, simulate(scenario))
+        return dict(results)
+    own_pool = pool is None
+    pool = pool if pool is not None else ProcessPoolExecutor(max_workers=jobs)
+    try:
+        order = sorted(scenarios, key=lambda name: -expected_cost(scenarios[name]))
+        futures = {pool.submit(_run_case, scenario_to_yaml(scenarios[n])): n for n in order}
+        for future in as_completed(futures):
+            report(futures[future], future.result())
+    finally:
+        if own_pool:
+            pool.shutdown()
     return {name: results[name] for name in scenarios}
 
 
@@ -124,7 +145,11 @@ def reproduce(
     duration_s: float | None = None,
     animate: bool = False,
 ) -> dict:
-    """Run the paper's six cases on ``plant``; write summary.json, summary.md, figures/."""
+    """Run the paper's six cases on ``plant``; write summary.json, summary.md, figures/.
+
+    With ``jobs > 1`` the cases run in worker processes, and each path's five figures are
+    drawn in a worker as soon as that path's three cases are done, while the others still run.
+    """
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     jobs = jobs if jobs is not None else min(2, os.cpu_count() or 1)
@@ -137,11 +162,48 @@ def reproduce(
         scenarios[name] = s
     log(f"Reproducing Le & Kang 2014 on the {plant} plant: {len(scenarios)} cases, {jobs} jobs")
     start = time.perf_counter()
-    results = run_cases(scenarios, jobs=jobs, log=log)
+    figure_dir = out_dir / "figures"
+    figure_jobs = []
+    pool = ProcessPoolExecutor(max_workers=jobs) if jobs > 1 else None
+    try:
+        done = {}
+
+        def on_result(name, result):
+            done[name] = result
+            if figures and pool is not None:
+                for prefix in PAPER_FIGURES:
+                    cases = family_cases(scenarios, prefix)
+                    if name in cases and all(k in done for k in cases):
+                        subset = {k: done[k] for k in cases}
+                        figure_jobs.append(pool.submit(family_figures, prefix, subset, figure_dir))
+
+        results = run_cases(scenarios, log=log, pool=pool, on_result=on_result)
+        run_time = time.perf_counter() - start
+        summary = write_summary(out_dir, plant, results, run_time)  # while figures are drawn
+        if figures and pool is None:
+            written = paper_figures(results, figure_dir)
+        else:
+            written = [path for job in figure_jobs for path in job.result()]
+    finally:
+        if pool is not None:
+            pool.shutdown()
+    if figures:
+        log(f"wrote {len(written)} figure files to {figure_dir}")
+    if animate:  # the runs above, replayed in Meshcat recordings (no new simulation)
+        from .visualization import write_case_animations
+
+        write_case_animations(results, out_dir / "animations", log=log)
+    log(f"wrote {out_dir / 'summary.json'}, {out_dir / 'summary.md'} and analysis.json")
+    summary["results"] = results
+    return summary
+
+
+def write_summary(out_dir: Path, plant: str, results: dict, run_time_s: float) -> dict:
+    """Write summary.json, summary.md and analysis.json of ``results``; returns the summary."""
     summary = {
         "drake_version": drake_version(),
         "plant": plant,
-        "total_wall_time_s": time.perf_counter() - start,
+        "total_wall_time_s": run_time_s,
         "cases": {name: case_summary(r) for name, r in results.items()},
     }
     (out_dir / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
@@ -160,15 +222,4 @@ def reproduce(
             models[scales] = tuple(FiveBar.paper(com_scale=k) for k in scales)
         analysis[name] = rbfn_diagnostics(r, *models[scales])
     (out_dir / "analysis.json").write_text(json.dumps(analysis, indent=2) + "\n")
-    if figures:
-        from .plots import paper_figures
-
-        written = paper_figures(results, out_dir / "figures")
-        log(f"wrote {len(written)} figure files to {out_dir / 'figures'}")
-    if animate:  # the runs above, replayed in Meshcat recordings (no new simulation)
-        from .visualization import write_case_animations
-
-        write_case_animations(results, out_dir / "animations", log=log)
-    log(f"wrote {out_dir / 'summary.json'}, {out_dir / 'summary.md'} and analysis.json")
-    summary["results"] = results
     return summary
