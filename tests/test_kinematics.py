@@ -279,3 +279,31 @@ def test_ik_along_paper_circle_is_continuous(bar):
     assert 170.0 < a1_max < 185.0, a1_max
     # closed loop: the last sample is the first one again
     np.testing.assert_allclose(q[-1], q[0], atol=1e-12)
+
+
+# ------------------------------------------------------------------------------ batches
+def test_joint_motion_batch_matches_joint_motion(bar, rng):
+    # points over a disc wider than the workspace, so some rows are rejected by the scalar
+    # code (unreachable, near a singularity) and the mask must say which
+    n = 400
+    radius = 0.2 * np.sqrt(rng.uniform(size=n))
+    angle = rng.uniform(0.0, 2.0 * np.pi, size=n)
+    P = CIRCLE_CENTRE + radius[:, None] * np.stack([np.cos(angle), np.sin(angle)], axis=1)
+    Pd = rng.uniform(-0.3, 0.3, size=(n, 2))
+    Pdd = rng.uniform(-3.0, 3.0, size=(n, 2))
+    P[0] = [np.nan, 0.16]  # a non-finite row
+    q, v, vdot, ok = bar.kinematics.joint_motion_batch(P, Pd, Pdd)
+    accepted = 0
+    for i in range(n):
+        try:
+            expected = bar.kinematics.joint_motion(P[i], Pd[i], Pdd[i])
+        except ValueError:
+            assert not ok[i], (i, P[i])
+            continue
+        assert ok[i], (i, P[i])
+        accepted += 1
+        # the same formulas in the same order, vectorised: numpy's and math's sin, cos, atan2
+        # may differ in the last bit, amplified at most by the 2 x 2 solves (margins >= 0.05)
+        for got, want in zip((q[i], v[i], vdot[i]), expected, strict=True):
+            np.testing.assert_allclose(got, want, rtol=0, atol=1e-12 * (1 + np.abs(want).max()))
+    assert 50 < accepted < n - 50  # both kinds of rows were exercised

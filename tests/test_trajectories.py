@@ -260,3 +260,22 @@ def test_check_path_rejects_bad_arguments(kinematics):
         check_path(kinematics, CIRCLE, -1.0)
     with pytest.raises(ValueError, match="samples_per_s"):
         check_path(kinematics, CIRCLE, 1.0, samples_per_s=0.0)
+
+
+@pytest.mark.parametrize(
+    "path",
+    [
+        LinearPath(start=(0.04, 0.2), end=(0.088, 0.136), duration_s=8.0),
+        CirclePath(center=(0.066, 0.16), radius_m=0.05, angular_rate_rad_s=-2.0, phase_rad=0.3),
+    ],
+    ids=["linear", "circle"],
+)
+def test_evaluate_many_matches_evaluate(path):
+    t = np.array([-1.0, 0.0, 0.37, 4.0, 7.999, 8.0, 11.5])  # outside [0, T] too
+    many = path.evaluate_many(t)
+    for k, tk in enumerate(t):
+        for got, want in zip((m[k] for m in many), path.evaluate(float(tk)), strict=True):
+            # same formulas; numpy's cos/sin and pow may differ from math's in the last bit
+            np.testing.assert_allclose(got, want, rtol=0, atol=1e-15 * (1 + np.abs(want).max()))
+    with pytest.raises(ValueError, match="finite times"):
+        path.evaluate_many([0.0, np.nan])

@@ -98,6 +98,72 @@ def test_one_ik_solve_per_time(kinematics):
         assert counting.ik_calls == 2 + i
 
 
+# ---------------------------------------------------------------- tabulated on a time grid
+GRID = 5e-4  # s, half the paper's 1 ms plant step
+
+
+class NoBatchPath:
+    """CIRCLE without ``evaluate_many``: a user path the source cannot tabulate."""
+
+    def evaluate(self, t):
+        return CIRCLE.evaluate(t)
+
+
+@pytest.mark.parametrize("path", [LINEAR, CIRCLE], ids=["linear", "circle"])
+def test_grid_values_equal_direct_values_to_rounding(kinematics, path):
+    direct = TrajectorySource(kinematics, path)
+    gridded = TrajectorySource(kinematics, path, grid_period_s=GRID)
+    c_direct, c_grid = direct.CreateDefaultContext(), gridded.CreateDefaultContext()
+    # grid times as the simulator forms them (t0 + h/2, accumulated sums) and, across a batch
+    # boundary (k = 2000 at 1 s), plus off-grid times, which are computed directly
+    times = [0.0, 0.0005, 0.001 + 0.0005, 0.9995, 1.0, 1.0005, 3 * 0.1 + 0.0005, 7.9995]
+    times += [0.00025, 0.123456, 1.0 + 1e-9]
+    for t in times:
+        a, b = _outputs(direct, c_direct, t), _outputs(gridded, c_grid, t)
+        for name in OUTPUTS:
+            # a grid time's values come from the batch (the same formulas vectorised, and
+            # the grid time k h differs from t by <= 16 ulps): rounding, scaled by the size
+            scale = 1.0 + np.abs(a[name]).max()
+            np.testing.assert_allclose(b[name], a[name], rtol=0, atol=1e-12 * scale)
+    off_grid = _outputs(gridded, c_grid, 0.123456)
+    np.testing.assert_array_equal(off_grid["q_d"], joint_reference(kinematics, path, 0.123456)[0])
+
+
+def test_grid_times_are_solved_in_batches(kinematics):
+    counting = CountingKinematics(kinematics)
+    system = TrajectorySource(counting, CIRCLE, grid_period_s=GRID)
+    context = system.CreateDefaultContext()
+    calls = counting.ik_calls
+    for k in range(1, 50):
+        _outputs(system, context, k * GRID)
+    assert counting.ik_calls == calls  # no scalar solve on the grid
+    _outputs(system, context, 0.0123456)
+    assert counting.ik_calls == calls + 1  # an off-grid time is solved on its own
+
+
+def test_grid_falls_back_where_the_batch_rejects(kinematics):
+    # leaves the workspace at ~0.3 s: the batch marks those rows, and asking for one gives the
+    # scalar code's error instead of a tabulated value
+    leaving = LinearPath(start=(0.066, 0.16), end=(0.066, 0.40), duration_s=1.0)
+    system = TrajectorySource(kinematics, leaving, grid_period_s=GRID)
+    context = system.CreateDefaultContext()
+    _outputs(system, context, 0.1)
+    with pytest.raises(ValueError, match="unreachable"):
+        _outputs(system, context, 0.9)
+
+
+def test_grid_needs_a_positive_period_and_a_batch_path(kinematics):
+    for bad in (0.0, -1e-3, math.nan, math.inf):
+        with pytest.raises(ValueError, match="grid_period_s"):
+            TrajectorySource(kinematics, CIRCLE, grid_period_s=bad)
+    counting = CountingKinematics(kinematics)
+    system = TrajectorySource(counting, NoBatchPath(), grid_period_s=GRID)
+    context = system.CreateDefaultContext()
+    calls = counting.ik_calls
+    _outputs(system, context, 10 * GRID)
+    assert counting.ik_calls == calls + 1  # no evaluate_many: every time solved directly
+
+
 def d1(f, t, h):
     """Fourth-order central first derivative: error h^4/30 |f^(5)| + ~1.5 eps |f| / h."""
     return (f(t - 2 * h) - 8 * f(t - h) + 8 * f(t + h) - f(t + 2 * h)) / (12 * h)

@@ -111,7 +111,10 @@ def build_diagram(
     builder.Connect(selector.get_output_port(), split.get_input_port())
     q_port, v_port = split.get_output_port(0), split.get_output_port(1)
 
-    source = add("trajectory", TrajectorySource(true_model.kinematics, path))
+    # On the discrete plant, the simulator asks for the reference at multiples of half the
+    # plant step (RK3's stages at t, t + h/2, t + h between plant steps): tabulate those ahead.
+    grid = s.plant.time_step_s / 2 if s.plant.kind == "sap" else None
+    source = add("trajectory", TrajectorySource(true_model.kinematics, path, grid_period_s=grid))
     c = s.controller
     if c.kind == "ctc":
         reference = add("reference", ComputedTorqueReference(Kp=c.Kp, Kv=c.Kv))

@@ -307,3 +307,78 @@ class FiveBarKinematics:
         x, y = float(pddot[0]) - bias[0], float(pddot[1]) - bias[1]
         vdot_a = np.array([(d * x - b * y) / det, (a * y - c * x) / det])
         return q_a, v_a, vdot_a
+
+    # ------------------------------------------------------------------------- batches
+    def joint_motion_batch(
+        self, p, pdot, pddot
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """:meth:`joint_motion` of N end-effector motions at once (arrays of shape (N, 2)).
+
+        Returns ``(q_a, v_a, vdot_a, ok)``: three (N, 2) arrays and a boolean mask (N,). The
+        formulas are those of :meth:`inverse_kinematics_full` and :meth:`joint_motion`, in the
+        same order, vectorised (so values agree with them to rounding). Rather than raising,
+        a row that :meth:`joint_motion` would reject (not finite, unreachable, or closer to a
+        singularity than ``min_margin``) has ``ok`` False and unspecified values; call
+        :meth:`joint_motion` on it for the error.
+        """
+        g = self.geometry
+        P, Pd, Pdd = (np.asarray(a, dtype=float).reshape(-1, 2) for a in (p, pdot, pddot))
+        x, y = P[:, 0], P[:, 1]
+        with np.errstate(invalid="ignore", divide="ignore"):
+            ok = np.all(np.isfinite(P) & np.isfinite(Pd) & np.isfinite(Pdd), axis=1)
+            chains = []
+            for ax, l1, l2, sign in ((0.0, g.l11, g.l12, +1.0), (g.l0, g.l21, g.l22, -1.0)):
+                dx, dy = x - ax, y
+                d = np.hypot(dx, dy)
+                ok &= (d < l1 + l2) & (d > abs(l1 - l2))
+                cos_gamma = (l1 * l1 + d * d - l2 * l2) / (2.0 * l1 * d)
+                gamma = np.arccos(np.clip(cos_gamma, -1.0, 1.0))
+                theta_a = np.arctan2(dy, dx) + sign * gamma
+                px, py = ax + l1 * np.cos(theta_a), l1 * np.sin(theta_a)
+                rel = math.pi - (math.pi - (np.arctan2(y - py, x - px) - theta_a)) % (2 * math.pi)
+                chains.append((theta_a, rel))
+            (a1, rel1), (a2, rel2) = chains
+            a1 = np.where(a1 <= 0.0, a1 + 2.0 * math.pi, a1)
+            p1, p2 = a1 + rel1, a2 + rel2
+            m = self.min_margin
+            ok &= (np.abs(np.sin(p1 - a1)) >= m) & (np.abs(np.sin(p2 - a2)) >= m)
+            ok &= np.abs(np.sin(p1 - p2)) >= m
+            # passive Jacobian J and (dH/dtheta_p)^-1, as in _passive_jacobian
+            s1, c1, s2, c2 = np.sin(p1), np.cos(p1), np.sin(p2), np.cos(p2)
+            det = g.l12 * g.l22 * (s1 * c2 - c1 * s2)
+            inv00, inv01 = -g.l22 * c2 / det, -g.l22 * s2 / det
+            inv10, inv11 = -g.l12 * c1 / det, -g.l12 * s1 / det
+            sa1, ca1, sa2, ca2 = np.sin(a1), np.cos(a1), np.sin(a2), np.cos(a2)
+            ha00, ha01 = -g.l11 * sa1, g.l21 * sa2
+            ha10, ha11 = g.l11 * ca1, -g.l21 * ca2
+            J00 = -(inv00 * ha00 + inv01 * ha10)
+            J01 = -(inv00 * ha01 + inv01 * ha11)
+            J10 = -(inv10 * ha00 + inv11 * ha10)
+            J11 = -(inv10 * ha01 + inv11 * ha11)
+            # end-effector Jacobian (through chain 1) and v_a = J_E^-1 pdot
+            a = -g.l11 * sa1 - g.l12 * s1 * J00
+            b = -g.l12 * s1 * J01
+            c = g.l11 * ca1 + g.l12 * c1 * J00
+            dd = g.l12 * c1 * J01
+            det_E = a * dd - b * c
+            px_, py_ = Pd[:, 0], Pd[:, 1]
+            w1, w2 = (dd * px_ - b * py_) / det_E, (a * py_ - c * px_) / det_E
+            # velocity-product terms, as in hessian_terms
+            vp1 = J00 * w1 + J01 * w2
+            vp2 = J10 * w1 + J11 * w2
+            cx = -(g.l11 * ca1 * w1 * w1 - g.l21 * ca2 * w2 * w2) - (
+                g.l12 * c1 * vp1 * vp1 - g.l22 * c2 * vp2 * vp2
+            )
+            cy = -(g.l11 * sa1 * w1 * w1 - g.l21 * sa2 * w2 * w2) - (
+                g.l12 * s1 * vp1 * vp1 - g.l22 * s2 * vp2 * vp2
+            )
+            bias_p1 = -(inv00 * cx + inv01 * cy)
+            bx = -g.l11 * ca1 * w1 * w1 - g.l12 * c1 * vp1 * vp1 - g.l12 * s1 * bias_p1
+            by = -g.l11 * sa1 * w1 * w1 - g.l12 * s1 * vp1 * vp1 + g.l12 * c1 * bias_p1
+            ux, uy = Pdd[:, 0] - bx, Pdd[:, 1] - by
+            wd1, wd2 = (dd * ux - b * uy) / det_E, (a * uy - c * ux) / det_E
+        q_a = np.stack([a1, a2], axis=1)
+        v_a = np.stack([w1, w2], axis=1)
+        vdot_a = np.stack([wd1, wd2], axis=1)
+        ok &= np.all(np.isfinite(q_a) & np.isfinite(v_a) & np.isfinite(vdot_a), axis=1)
+        return q_a, v_a, vdot_a, ok

@@ -33,6 +33,9 @@ class TaskSpacePath(Protocol):
 
     def evaluate(self, t: float) -> PathSample: ...
 
+    # Optional: ``evaluate_many(t) -> (P, Pdot, Pddot)``, arrays (N, 2) for times t (N,).
+    # TrajectorySource uses it, when present, to tabulate the path in vectorised batches.
+
 
 def _finite_point(owner: str, name: str, value: Sequence[float]) -> tuple[float, float]:
     arr = np.asarray(value, dtype=float)
@@ -50,6 +53,13 @@ def _finite(owner: str, name: str, value: float, *, positive: bool = False) -> f
         expected = "a finite number > 0" if positive else "a finite number"
         raise ValueError(f"{owner}.{name} = {value!r}: expected {expected}")
     return x
+
+
+def _times(t) -> np.ndarray:
+    t = np.asarray(t, dtype=float).reshape(-1)
+    if not np.all(np.isfinite(t)):
+        raise ValueError(f"t = {t[~np.isfinite(t)][0]!r}: expected finite times (s)")
+    return t
 
 
 def _time(t: float) -> float:
@@ -90,6 +100,17 @@ class LinearPath:
         d = np.array(self.end) - a
         return a + d * s, d * (ds / T), d * (dds / T**2)
 
+    def evaluate_many(self, t) -> PathSample:
+        """:meth:`evaluate` at each time of ``t`` (N,): arrays (N, 2), the same formulas."""
+        T = self.duration_s
+        u = np.clip(_times(t) / T, 0.0, 1.0)[:, None]
+        s = u**3 * (10.0 + u * (-15.0 + 6.0 * u))
+        ds = 30.0 * u**2 * (1.0 - u) ** 2
+        dds = 60.0 * u * (1.0 - u) * (1.0 - 2.0 * u)
+        a = np.array(self.start)
+        d = np.array(self.end) - a
+        return a + d * s, d * (ds / T), d * (dds / T**2)
+
 
 @dataclass(frozen=True)
 class CirclePath:
@@ -122,6 +143,14 @@ class CirclePath:
         phi = self.phase_rad + w * _time(t)
         radial = np.array([math.cos(phi), math.sin(phi)])
         tangent = np.array([-radial[1], radial[0]])
+        return np.array(self.center) + R * radial, (R * w) * tangent, (-R * w * w) * radial
+
+    def evaluate_many(self, t) -> PathSample:
+        """:meth:`evaluate` at each time of ``t`` (N,): arrays (N, 2), the same formulas."""
+        R, w = self.radius_m, self.angular_rate_rad_s
+        phi = self.phase_rad + w * _times(t)
+        radial = np.stack([np.cos(phi), np.sin(phi)], axis=1)
+        tangent = np.stack([-radial[:, 1], radial[:, 0]], axis=1)
         return np.array(self.center) + R * radial, (R * w) * tangent, (-R * w * w) * radial
 
 

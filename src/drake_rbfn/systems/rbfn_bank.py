@@ -166,8 +166,18 @@ class RbfnBank(LeafSystem):
         self._g2 = np.asarray(config.learning_rate_centres, dtype=float)
         self._g3 = np.asarray(config.learning_rate_sigmas, dtype=float)
         self._tune = bool(config.tune_centres_and_sigmas)
-        # Reused by DoCalcTimeDerivatives (its contents are copied into the derivatives).
-        self._derivative_buffer = np.zeros(4 * self._na * self._L)
+        # Per state entry: its joint, and minus its law's learning rate. Every law has the
+        # leakage term -G |r_i| (entry), so all of them are one product over the state; the
+        # weights add -G1 R r_i. Weights-only mode has rate 0 on the centres and variances.
+        na, L = self._na, self._L
+        per_joint = np.arange(na)
+        self._joint_of_entry = np.concatenate(
+            [np.repeat(per_joint, L), np.repeat(per_joint, 2 * L), np.repeat(per_joint, L)]
+        )
+        g2, g3 = (self._g2, self._g3) if self._tune else (0.0 * self._g2, 0.0 * self._g3)
+        self._minus_rate = -np.concatenate(
+            [np.repeat(self._g1, L), np.repeat(g2, 2 * L), np.repeat(g3, L)]
+        )
 
         self._e = self.DeclareVectorInputPort("e", self._na)
         self._edot = self.DeclareVectorInputPort("edot", self._na)
@@ -231,7 +241,10 @@ class RbfnBank(LeafSystem):
 
     def _parameters(self, context) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Views (W, c, sigma) of one copy of the state; raises if a variance is not > 0."""
-        x = context.get_continuous_state_vector().CopyToVector()
+        return self._split(context, context.get_continuous_state_vector().CopyToVector())
+
+    def _split(self, context, x) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Views (W, c, sigma) of the state vector ``x``; raises if a variance is not > 0."""
         n = self._na * self._L
         sigma = x[3 * n :].reshape(self._na, self._L)
         if not sigma.min() > 0:  # also catches NaN
@@ -267,18 +280,14 @@ class RbfnBank(LeafSystem):
         y.SetFromVector(R.sum(axis=1))
 
     def DoCalcTimeDerivatives(self, context, derivatives):
-        W, c, sigma = self._parameters(context)
+        x = context.get_continuous_state_vector().CopyToVector()
+        _, c, sigma = self._split(context, x)
         R = self._activations(context, c, sigma)
         r = self._r.Eval(context)
-        abs_r = np.abs(r)
-        n = self._na * self._L
-        out = self._derivative_buffer
-        # (30): dW = -G1 R r - G1 |r| W, in place in R
-        R *= (-self._g1 * r)[:, None]
-        R -= (self._g1 * abs_r)[:, None] * W
-        out[:n] = R.ravel()
-        if self._tune:
-            out[n : 3 * n] = (-(self._g2 * abs_r)[:, None, None] * c).ravel()  # (31)
-            out[3 * n :] = (-(self._g3 * abs_r)[:, None] * sigma).ravel()  # (32)
-        # weights-only: the centre and variance entries stay zero (set in the constructor)
+        # (30)-(32) leakage: -G |r_i| times each entry (W, c, sigma), in one product
+        out = self._minus_rate * np.abs(r)[self._joint_of_entry]
+        out *= x
+        # (30): the weights also get -G1 R r_i
+        R *= (self._g1 * r)[:, None]
+        out[: R.size] -= R.ravel()
         derivatives.get_mutable_vector().SetFromVector(out)
