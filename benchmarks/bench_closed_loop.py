@@ -1,15 +1,16 @@
 """Benchmark: the closed loop against the plant's own cost, block by block.
 
-Run:  python benchmarks/bench_closed_loop.py [--case circle_full] [--duration 10]
+Run:  python benchmarks/bench_closed_loop.py [--case circle_full] [--duration 10] [--repeat 3]
 
 Reports, on this machine, in one run:
 * the wall time of the case on the SAP plant (1 ms) and on the reduced plant;
 * the floor: the SAP plant stepped for the same time with zero torque (bare, and with its
   friction and disturbance blocks), and the ratio closed loop / floor;
-* the hollow loop: the same diagram with every Python callback of the controller and the
-  friction/disturbance blocks replaced by one that evaluates the same input ports and writes
-  zeros. It is what this block structure costs in pydrake before any arithmetic (Python
-  crossings, input evaluation, the integrator's three stages per plant step);
+* the hollow loop: the same diagram with every Python callback of the controller replaced by
+  one that evaluates the same input ports and writes zeros (the plant's friction and
+  disturbance blocks, part of the floor, stay real). It is what the controller's block
+  structure costs in pydrake before any arithmetic (Python crossings, input evaluation, the
+  integrator's three stages per plant step);
 * per Python LeafSystem callback: evaluations per simulated second and exclusive cost per
   evaluation (us; time inside the callback minus the time of other timed callbacks it
   triggers through its input ports), so the hot spots are visible.
@@ -136,8 +137,9 @@ def _hollow(function):
 
 def _hollow_loop(case: str, duration: float) -> float:
     """Wall time of ``case`` on SAP with every Python callback hollowed (see module doc)."""
+    plant_side = ("ReducedPlant", "JointFriction", "StepDisturbance")
     patched = [(cls, attr, value) for cls, attr, value in _callbacks()
-               if cls.__name__ != "ReducedPlant"]
+               if cls.__name__ not in plant_side]
     for cls, attr, value in patched:
         setattr(cls, attr, _hollow(value))
     try:
@@ -179,21 +181,37 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--case", default="circle_full")
     parser.add_argument("--duration", type=float, default=10.0)
+    parser.add_argument("--repeat", type=int, default=3,
+                        help="rounds of floor / closed loop / hollow loop, interleaved (min kept)")
     parser.add_argument("--no-reduced", action="store_true", help="skip the reduced plant")
     args = parser.parse_args()
     print(f"machine: {platform.machine()}, {os.cpu_count()} cores; python "
           f"{platform.python_version()}")
     d = args.duration
-    bare = _bare_sap_floor(d)
-    floor = run_pd_demo(plant="sap", duration_s=d, zero_torque=True).wall_time_s
-    sap, stats = _wall(args.case, "sap", d)
-    print(f"floor: bare SAP plant, zero torque, {d} s: {bare:.2f} s wall")
-    print(f"floor: SAP plant + friction + disturbance, zero torque, {d} s: {floor:.2f} s wall")
-    print(f"{args.case} on SAP (1 ms), {d} s: {sap:.2f} s wall  "
+    runs = defaultdict(list)
+    stats = None
+    # interleaved rounds, so that a slow phase of the machine hits every measurement alike;
+    # each figure is the fastest round (the least disturbed), the spread shows the noise
+    for _ in range(max(1, args.repeat)):
+        runs["bare"].append(_bare_sap_floor(d))
+        runs["floor"].append(run_pd_demo(plant="sap", duration_s=d, zero_torque=True).wall_time_s)
+        wall, stats = _wall(args.case, "sap", d)
+        runs["sap"].append(wall)
+        runs["hollow"].append(_hollow_loop(args.case, d))
+    best = {k: min(v) for k, v in runs.items()}
+
+    def spread(k):
+        return f"(best of {len(runs[k])}; slowest {max(runs[k]):.2f} s)"
+
+    bare, floor, sap, hollow = (best[k] for k in ("bare", "floor", "sap", "hollow"))
+    print(f"floor: bare SAP plant, zero torque, {d} s: {bare:.2f} s wall {spread('bare')}")
+    print(f"floor: SAP plant + friction + disturbance, zero torque, {d} s: {floor:.2f} s wall "
+          f"{spread('floor')}")
+    print(f"{args.case} on SAP (1 ms), {d} s: {sap:.2f} s wall {spread('sap')}  "
           f"(x{sap / floor:.1f} the plant floor, x{sap / bare:.1f} the bare plant); {stats}")
-    hollow = _hollow_loop(args.case, d)
     print(f"{args.case} hollowed (same diagram, Python callbacks evaluate their inputs and "
-          f"write zeros), {d} s: {hollow:.2f} s wall (x{hollow / floor:.1f} the plant floor)")
+          f"write zeros), {d} s: {hollow:.2f} s wall {spread('hollow')} "
+          f"(x{hollow / floor:.1f} the plant floor)")
     if not args.no_reduced:
         reduced, rstats = _wall(args.case, "reduced", d)
         print(f"{args.case} on the reduced plant, {d} s: {reduced:.2f} s wall; {rstats}")
