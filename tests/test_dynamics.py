@@ -258,3 +258,34 @@ def test_link_inertias_match_scenario(request, model_name, com_scale):
         np.testing.assert_allclose(M.get_mass(), mass, rtol=1e-14, atol=0)
         np.testing.assert_allclose(com, [com_scale * r, 0.0, 0.0], rtol=1e-14, atol=1e-16)
         np.testing.assert_allclose(izz_com, izz, rtol=1e-12, atol=0)
+
+
+# ------------------------------------------------ closed-chain shortcuts of the hot path
+def test_relative_frame_terms_equal_the_two_point_differences(bar, workspace_states):
+    """On the closed chain, P measured in Q's body is the world difference of P and Q.
+
+    The hot path takes dH/dq and Jdot_H v from one Drake call per loop (P's motion measured in
+    Q's body frame); the general form is two calls and a subtraction. They must agree at
+    closed configurations and closure-consistent velocities (to rounding: P and Q coincide to
+    ~1e-16 m, J_H v = 0 to ~1e-16 m/s).
+    """
+    from pydrake.multibody.tree import JacobianWrtVariable
+
+    dyn = bar.dynamics
+    plant, context, world = dyn.plant, dyn.context, dyn.plant.world_frame()
+    (frame_A, p_AP, frame_B, p_BQ), = dyn._points
+    for s in workspace_states(40):
+        psi = dyn.psi(s.q)  # sets the closed configuration
+        np.testing.assert_allclose(
+            dyn._closed_constraint_jacobian(), dyn.constraint_jacobian(), rtol=0, atol=1e-15
+        )
+        v_O = psi @ s.v
+        shortcut = dyn._constraint_bias(v_O)
+        a_P, a_Q = (
+            plant.CalcBiasTranslationalAcceleration(
+                context, JacobianWrtVariable.kV, frame, p, world, world
+            ).ravel()
+            for frame, p in ((frame_A, p_AP), (frame_B, p_BQ))
+        )
+        # O(|v|^2 l) ~ 1 m/s^2 values: a few roundings
+        np.testing.assert_allclose(shortcut, a_P - a_Q, rtol=0, atol=1e-14 * (1 + abs(a_P).max()))

@@ -126,23 +126,39 @@ class ActiveJointDynamics:
             errors.append((p_P - p_Q).ravel())
         return np.concatenate(errors)
 
+    # The hot path evaluates H's derivatives only on the closed chain: at positions where each
+    # P coincides with its Q, and at velocities with Hdot = J_H v = 0. There the motion of P
+    # measured in Q's body frame B is the difference of the two points' motions in the world:
+    # v_P/B = v_P - v_Q - w_B x (p_P - p_Q) = v_P - v_Q, and
+    # a_P/B = a_P - a_Q - 2 w_B x v_P/B - (terms in p_P - p_Q) = a_P - a_Q,
+    # so one Drake call per loop gives what two calls and a subtraction give in general.
+    def _closed_constraint_jacobian(self) -> np.ndarray:
+        """dH/dq_O at the context's positions, which must close every loop (P = Q)."""
+        rows = [
+            self.plant.CalcJacobianTranslationalVelocity(
+                self.context, JacobianWrtVariable.kV, frame_A, p_AP, frame_B, self._world
+            )
+            for frame_A, p_AP, frame_B, _ in self._points
+        ]
+        return rows[0] if len(rows) == 1 else np.vstack(rows)
+
     def _constraint_bias(self, v_O) -> np.ndarray:
-        """Jdot_H(q, v) v: the constraint's bias acceleration, at velocity ``v_O``."""
+        """Jdot_H(q, v) v at velocity ``v_O``; the loops must be closed, with J_H v_O = 0."""
         self.plant.SetVelocities(self.context, v_O)
-        out = []
-        for frame_A, p_AP, frame_B, p_BQ in self._points:
-            a_P = self.plant.CalcBiasTranslationalAcceleration(
-                self.context, JacobianWrtVariable.kV, frame_A, p_AP, self._world, self._world
-            )
-            a_Q = self.plant.CalcBiasTranslationalAcceleration(
-                self.context, JacobianWrtVariable.kV, frame_B, p_BQ, self._world, self._world
-            )
-            a_P -= a_Q
-            out.append(a_P.ravel())
+        out = [
+            self.plant.CalcBiasTranslationalAcceleration(
+                self.context, JacobianWrtVariable.kV, frame_A, p_AP, frame_B, self._world
+            ).ravel()
+            for frame_A, p_AP, frame_B, _ in self._points
+        ]
         return out[0] if len(out) == 1 else np.concatenate(out)
 
     def _bias_terms(self, v_O) -> tuple[np.ndarray, np.ndarray]:
-        """(b(v), Jdot_H v) = (C_O(v) v, constraint bias acceleration) at velocity ``v_O``."""
+        """(b(v), Jdot_H v) = (C_O(v) v, constraint bias acceleration) at velocity ``v_O``.
+
+        ``v_O`` must be a velocity of the closed chain (``Psi v_a``; the polarised evaluations
+        at ``Psi (v_a +- w)`` are too).
+        """
         a = self._constraint_bias(v_O)
         return self.plant.CalcBiasTerm(self.context), a
 
@@ -162,15 +178,14 @@ class ActiveJointDynamics:
             return c
         q_O = self.full_positions(q_a)
         self.plant.SetPositions(self.context, q_O)
-        G = self.constraint_jacobian()[:, self._active_then_passive]
+        G = self._closed_constraint_jacobian()[:, self._active_then_passive]
         na = self.num_active
         H_a, H_p = G[:, :na], G[:, na:]
         # Least-squares left inverse of H_p (full column rank away from type II singularities);
         # the rows of a planar mechanism's z components are zero and drop out.
         H_p_pinv = _left_inverse(H_p)
         psi = self._psi_template.copy()
-        psi[self.passive_index] = H_p_pinv @ H_a
-        psi[self.passive_index] *= -1.0
+        psi[self.passive_index] = -(H_p_pinv @ H_a)
         M_O = self.plant.CalcMassMatrix(self.context)
         psiT_M = psi.T @ M_O
         psiT_M_p = psiT_M[:, self.passive_index]

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import numpy as np
 from pydrake.systems.framework import BasicVector, LeafSystem
 
 from ..fivebar import FiveBar
@@ -59,4 +58,4 @@ class NominalDynamics(LeafSystem):
             self._vdot_ref.Eval(context),
             self._v_ref.Eval(context),
         )
-        output.SetFromVector(np.asarray(tau))
+        output.SetFromVector(tau)
