@@ -6,6 +6,9 @@ Reports, on this machine, in one run:
 * the wall time of the case on the SAP plant (1 ms) and on the reduced plant;
 * the floor: the SAP plant stepped for the same time with zero torque (bare, and with its
   friction and disturbance blocks), and the ratio closed loop / floor;
+* the floor with continuous state: the same plant run plus a C++ ``Integrator`` as large as the
+  case's RBFN state, fed zeros, under the case's error-controlled integrator: what stepping a
+  continuous state between the plant's discrete steps costs with no Python at all;
 * the hollow loop: the same diagram with every Python callback of the controller replaced by
   one that evaluates the same input ports and writes zeros (the plant's friction and
   disturbance blocks, part of the floor, stay real). It is what the controller's block
@@ -58,6 +61,38 @@ def _bare_sap_floor(duration: float) -> float:
     simulator = Simulator(diagram)
     q, _ = initial_state(bar, [0.066, 0.16])
     plant.SetPositions(plant.GetMyMutableContextFromRoot(simulator.get_mutable_context()), q)
+    simulator.Initialize()
+    start = time.perf_counter()
+    simulator.AdvanceTo(duration)
+    return time.perf_counter() - start
+
+
+def _integrated_floor(case: str, duration: float) -> float:
+    """Wall time of the zero-torque plant run plus a zero-input C++ Integrator of the case's
+    RBFN state size, under the case's simulator configuration (no Python in the loop)."""
+    from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
+    from pydrake.systems.framework import DiagramBuilder
+    from pydrake.systems.primitives import ConstantVectorSource, Integrator
+
+    from drake_rbfn import FiveBar
+    from drake_rbfn.plants import add_plant, initial_state
+
+    s = load_scenario(case)
+    bar = FiveBar.paper(com_scale=s.plant.com_scale)
+    builder = DiagramBuilder()
+    plant = add_plant(builder, bar, kind="sap", time_step_s=s.plant.time_step_s,
+                      friction=s.plant.friction, disturbance=s.plant.disturbance)
+    na = len(plant.active_index)
+    zero = builder.AddSystem(ConstantVectorSource(np.zeros(na)))
+    builder.Connect(zero.get_output_port(), plant.actuation_port)
+    if s.controller.kind != "ctc":  # W, c (two coordinates) and sigma of Na networks
+        size = 4 * s.controller.rbfn.num_units * na
+        rate = builder.AddSystem(ConstantVectorSource(np.zeros(size)))
+        state = builder.AddSystem(Integrator(size))
+        builder.Connect(rate.get_output_port(), state.get_input_port())
+    simulator = Simulator(builder.Build())
+    ApplySimulatorConfig(s.simulator, simulator)
+    plant.set_initial_state(simulator.get_mutable_context(), *initial_state(bar, s.initial_point_m))
     simulator.Initialize()
     start = time.perf_counter()
     simulator.AdvanceTo(duration)
@@ -195,6 +230,7 @@ def main() -> None:
     for _ in range(max(1, args.repeat)):
         runs["bare"].append(_bare_sap_floor(d))
         runs["floor"].append(run_pd_demo(plant="sap", duration_s=d, zero_torque=True).wall_time_s)
+        runs["integrated"].append(_integrated_floor(args.case, d))
         wall, stats = _wall(args.case, "sap", d)
         runs["sap"].append(wall)
         runs["hollow"].append(_hollow_loop(args.case, d))
@@ -207,6 +243,10 @@ def main() -> None:
     print(f"floor: bare SAP plant, zero torque, {d} s: {bare:.2f} s wall {spread('bare')}")
     print(f"floor: SAP plant + friction + disturbance, zero torque, {d} s: {floor:.2f} s wall "
           f"{spread('floor')}")
+    integrated = best["integrated"]
+    print(f"floor + a zero-input C++ Integrator of the RBFN state's size under the case's "
+          f"integrator, {d} s: {integrated:.2f} s wall {spread('integrated')} "
+          f"(x{integrated / floor:.1f} the plant floor)")
     print(f"{args.case} on SAP (1 ms), {d} s: {sap:.2f} s wall {spread('sap')}  "
           f"(x{sap / floor:.1f} the plant floor, x{sap / bare:.1f} the bare plant); {stats}")
     print(f"{args.case} hollowed (same diagram, Python callbacks evaluate their inputs and "
