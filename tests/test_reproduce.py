@@ -55,3 +55,27 @@ def test_expensive_cases_are_scheduled_first():
     assert max(costs, key=costs.get).startswith("circle_") and costs["linear_ctc"] == min(
         costs.values()
     )
+
+
+def test_a_failed_case_keeps_the_others(monkeypatch, tmp_path):
+    import drake_rbfn.reproduce as reproduce_module
+
+    real = reproduce_module.simulate
+
+    def simulate_or_fail(scenario):
+        if scenario.name == "circle_ctc":
+            raise ValueError("made to fail")
+        return real(scenario)
+
+    monkeypatch.setattr(reproduce_module, "simulate", simulate_or_fail)
+    lines = []
+    with pytest.raises(RuntimeError, match=r"1 of 6 cases failed.*circle_ctc: ValueError: made"):
+        reproduce(tmp_path, jobs=1, duration_s=DURATION_S, log=lines.append)
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert set(summary["cases"]) == set(PAPER_CASES) - {"circle_ctc"}
+    assert summary["failed"] == {"circle_ctc": "ValueError: made to fail"}
+    assert "FAILED circle_ctc: ValueError: made to fail" in (tmp_path / "summary.md").read_text()
+    # the linear path's figures are drawn, the circle's (a case missing) are not
+    names = {p.name for p in (tmp_path / "figures").iterdir()}
+    assert len(names) == 10 and all("_linear_" in n for n in names)
+    assert any(line.startswith("[failed] circle_ctc") for line in lines)

@@ -36,8 +36,12 @@ def _cmd_reproduce(args) -> int:
     from .reproduce import reproduce
 
     start = time.perf_counter()
-    summary = reproduce(args.out, plant=args.plant, jobs=args.jobs, figures=not args.no_figures,
-                        animate=args.animate)
+    try:
+        summary = reproduce(args.out, plant=args.plant, jobs=args.jobs,
+                            figures=not args.no_figures, animate=args.animate)
+    except RuntimeError as error:  # failed cases; the others are written
+        print(f"drake-rbfn reproduce: {error}", file=sys.stderr)
+        return 1
     print(f"wall time: simulations {summary['total_wall_time_s']:.1f} s, "
           f"whole command {time.perf_counter() - start:.1f} s")
     print((args.out / "summary.md").read_text())

@@ -24,7 +24,7 @@ import pydrake
 
 from .analysis import rbfn_diagnostics
 from .fivebar import FiveBar
-from .plots import PAPER_FIGURES, family_cases, family_figures, paper_figures
+from .plots import PAPER_FIGURES, family_cases, family_figures
 from .scenario import PAPER_CASES, load_scenario, scenario_from_yaml, scenario_to_yaml
 from .simulate import SimulationResult, simulate
 
@@ -96,13 +96,19 @@ def run_cases(
     log: Callable[[str], None] = print,
     pool: Executor | None = None,
     on_result: Callable[[str, SimulationResult], None] | None = None,
+    failures: dict[str, str] | None = None,
 ) -> dict[str, SimulationResult]:
     """Simulate each scenario; results keyed like ``scenarios`` (in that order).
 
     With ``jobs > 1`` (or a given process ``pool``) the cases run in worker processes, the
     most expensive first (:func:`expected_cost`) so that the workers finish together.
     ``on_result(name, result)`` is called in this process as each case completes.
+
+    A case that raises does not stop the others. With a ``failures`` dict, it is recorded
+    there (name -> "ErrorType: message") and left out of the results; without one, a
+    ``RuntimeError`` naming every failed case is raised once all cases have run.
     """
+    failed = failures if failures is not None else {}
     results = {}
     start = time.perf_counter()
     total = len(scenarios)
@@ -118,21 +124,40 @@ def run_cases(
         if on_result is not None:
             on_result(name, result)
 
+    def fail(name, error):
+        failed[name] = f"{type(error).__name__}: {error}"
+        log(f"[failed] {name}: {failed[name]}")
+
     if pool is None and jobs <= 1:
         for name, scenario in scenarios.items():
-            report(name, simulate(scenario))
-        return dict(results)
-    own_pool = pool is None
-    pool = pool if pool is not None else ProcessPoolExecutor(max_workers=jobs)
-    try:
-        order = sorted(scenarios, key=lambda name: -expected_cost(scenarios[name]))
-        futures = {pool.submit(_run_case, scenario_to_yaml(scenarios[n])): n for n in order}
-        for future in as_completed(futures):
-            report(futures[future], future.result())
-    finally:
-        if own_pool:
-            pool.shutdown()
-    return {name: results[name] for name in scenarios}
+            try:
+                result = simulate(scenario)
+            except Exception as error:  # recorded; the other cases still run
+                fail(name, error)
+                continue
+            report(name, result)
+    else:
+        own_pool = pool is None
+        pool = pool if pool is not None else ProcessPoolExecutor(max_workers=jobs)
+        try:
+            order = sorted(scenarios, key=lambda name: -expected_cost(scenarios[name]))
+            futures = {pool.submit(_run_case, scenario_to_yaml(scenarios[n])): n for n in order}
+            for future in as_completed(futures):
+                try:
+                    result = future.result()
+                except Exception as error:  # recorded; the other cases still run
+                    fail(futures[future], error)
+                    continue
+                report(futures[future], result)
+        finally:
+            if own_pool:
+                pool.shutdown()
+    if failed and failures is None:
+        raise RuntimeError(
+            f"{len(failed)} of {total} cases failed: "
+            + "; ".join(f"{name}: {why}" for name, why in failed.items())
+        )
+    return {name: results[name] for name in scenarios if name in results}
 
 
 def reproduce(
@@ -149,6 +174,9 @@ def reproduce(
 
     With ``jobs > 1`` the cases run in worker processes, and each path's five figures are
     drawn in a worker as soon as that path's three cases are done, while the others still run.
+    A case that fails does not stop the others: the summary holds the cases that ran (and the
+    failures, under ``"failed"``), a path with a failed case gets no figures, and a
+    ``RuntimeError`` naming the failed cases is raised at the end.
     """
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -168,20 +196,30 @@ def reproduce(
     try:
         done = {}
 
+        def complete(prefix):  # the path's cases have all run
+            return all(k in done for k in family_cases(scenarios, prefix))
+
         def on_result(name, result):
             done[name] = result
             if figures and pool is not None:
                 for prefix in PAPER_FIGURES:
-                    cases = family_cases(scenarios, prefix)
-                    if name in cases and all(k in done for k in cases):
-                        subset = {k: done[k] for k in cases}
+                    if name in family_cases(scenarios, prefix) and complete(prefix):
+                        subset = family_cases(done, prefix)
                         figure_jobs.append(pool.submit(family_figures, prefix, subset, figure_dir))
 
-        results = run_cases(scenarios, log=log, pool=pool, on_result=on_result)
+        failures = {}
+        results = run_cases(
+            scenarios, log=log, pool=pool, on_result=on_result, failures=failures
+        )
         run_time = time.perf_counter() - start
-        summary = write_summary(out_dir, plant, results, run_time)  # while figures are drawn
+        summary = write_summary(out_dir, plant, results, run_time, failures)  # figures drawn
         if figures and pool is None:
-            written = paper_figures(results, figure_dir)
+            written = [
+                path
+                for prefix in PAPER_FIGURES
+                if complete(prefix)
+                for path in family_figures(prefix, family_cases(done, prefix), figure_dir)
+            ]
         else:
             written = [path for job in figure_jobs for path in job.result()]
     finally:
@@ -194,23 +232,36 @@ def reproduce(
 
         write_case_animations(results, out_dir / "animations", log=log)
     log(f"wrote {out_dir / 'summary.json'}, {out_dir / 'summary.md'} and analysis.json")
+    if failures:
+        raise RuntimeError(
+            f"{len(failures)} of {len(scenarios)} cases failed (the others are in "
+            f"{out_dir / 'summary.json'}): "
+            + "; ".join(f"{name}: {why}" for name, why in failures.items())
+        )
     summary["results"] = results
     return summary
 
 
-def write_summary(out_dir: Path, plant: str, results: dict, run_time_s: float) -> dict:
-    """Write summary.json, summary.md and analysis.json of ``results``; returns the summary."""
+def write_summary(
+    out_dir: Path, plant: str, results: dict, run_time_s: float, failures: dict | None = None
+) -> dict:
+    """Write summary.json, summary.md and analysis.json of ``results``; returns the summary.
+
+    ``failures`` (name -> reason) are listed under ``"failed"`` and below the table.
+    """
     summary = {
         "drake_version": drake_version(),
         "plant": plant,
         "total_wall_time_s": run_time_s,
         "cases": {name: case_summary(r) for name, r in results.items()},
+        "failed": dict(failures or {}),
     }
     (out_dir / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
     (out_dir / "summary.md").write_text(
         f"# Le & Kang 2014 reproduction ({plant} plant, Drake {summary['drake_version']})\n\n"
         "End-effector errors e = p - p_d; RMS and max over [0.5 s, T] unless noted.\n\n"
         + summary_table(summary["cases"])
+        + "".join(f"\nFAILED {name}: {why}\n" for name, why in summary["failed"].items())
     )
     analysis = {}
     models = {}
