@@ -127,21 +127,18 @@ class _Timer:
 def _callbacks():
     """(class, attribute, function) of every Python output/derivative callback of the blocks."""
     from drake_rbfn.systems import (
-        computed_torque_reference,
         disturbance,
         joint_friction,
         nominal_dynamics,
         pd_feedback,
         rbfn_bank,
         reduced_plant,
-        sliding_reference,
         trajectory_source,
     )
 
     found = []
-    for module in (trajectory_source, sliding_reference, computed_torque_reference,
-                   nominal_dynamics, rbfn_bank, pd_feedback, joint_friction, disturbance,
-                   reduced_plant):
+    for module in (trajectory_source, nominal_dynamics, rbfn_bank, pd_feedback, joint_friction,
+                   disturbance, reduced_plant):
         for cls in vars(module).values():
             if not (isinstance(cls, type) and cls.__module__ == module.__name__):
                 continue

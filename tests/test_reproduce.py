@@ -48,7 +48,7 @@ def test_one_process_gives_the_same_numbers(two_workers, tmp_path):
             assert a[key] == b[key], (name, key)
 
 
-def test_expensive_cases_are_scheduled_first():
+def test_expected_cost_ranks_the_rbfn_runs_first():
     costs = {name: expected_cost(load_scenario(name)) for name in PAPER_CASES}
     # the RBFN runs cost about twice a computed-torque run of the same length
     assert costs["circle_full"] == costs["circle_weights"] == 2 * costs["circle_ctc"]

@@ -227,3 +227,29 @@ def test_simulator_run_of_the_source(kinematics):
     # after half a lap (w t = pi) p_d is at the bottom of the circle
     p_end = loggers["p_d"].FindLog(context).data()[:, -1]
     np.testing.assert_allclose(p_end, [0.066, 0.11], rtol=0, atol=1e-15)
+
+
+def test_a_sap_run_asks_for_no_time_off_the_grid(monkeypatch):
+    """The speed-up holds only if RK3's stage times fall on the h/2 grid: count direct solves."""
+    from drake_rbfn.kinematics import FiveBarKinematics
+    from drake_rbfn.scenario import load_scenario
+    from drake_rbfn.simulate import simulate
+
+    calls = {"n": 0}
+    direct = FiveBarKinematics.joint_motion
+
+    def counted(self, *args):
+        calls["n"] += 1
+        return direct(self, *args)
+
+    monkeypatch.setattr(FiveBarKinematics, "joint_motion", counted)
+    solved = {}
+    for plant in ("sap", "reduced"):
+        s = load_scenario("circle_full")
+        s.plant.kind, s.duration_s, s.metric_window_start_s = plant, 0.05, 0.0
+        calls["n"] = 0
+        simulate(s)
+        solved[plant] = calls["n"]
+    # SAP: every stage time is a grid time, none is solved directly; the reduced plant's
+    # variable steps are not on a grid, so it solves its ~3 stage times per step directly
+    assert solved["sap"] == 0 and solved["reduced"] > 100, solved

@@ -188,20 +188,17 @@ class ActiveJointDynamics:
         psi[self.passive_index] = -(H_p_pinv @ H_a)
         M_O = self.plant.CalcMassMatrix(self.context)
         psiT_M = psi.T @ M_O
-        psiT_M_p = psiT_M[:, self.passive_index]
         tau_g = self.plant.CalcGravityGeneralizedForces(self.context)
         c = _Configuration(
             key=key,
             q_O=q_O,
             psi=psi,
-            H_p_pinv=H_p_pinv,
             M_O=M_O,
-            psiT_M_p=psiT_M_p,
-            psiT_M_Hdot=psiT_M_p @ H_p_pinv,
+            psiT_M_Hdot=psiT_M[:, self.passive_index] @ H_p_pinv,
             Ma=psiT_M @ psi,
             Ga=-psi.T @ tau_g,
         )
-        for array in (q_O, psi, H_p_pinv, M_O, psiT_M_p, c.psiT_M_Hdot, c.Ma, c.Ga):
+        for array in (q_O, psi, M_O, c.psiT_M_Hdot, c.Ma, c.Ga):
             array.flags.writeable = False  # shared by every call at this configuration
         self._config = c
         return c
@@ -302,9 +299,7 @@ class _Configuration:
     key: bytes
     q_O: np.ndarray
     psi: np.ndarray
-    H_p_pinv: np.ndarray
     M_O: np.ndarray
-    psiT_M_p: np.ndarray
     # (Psi^T M_O)[:, passive] H_p^+; times Hdot_q(v) Psi w it gives -Psi^T M_O Psidot w
     psiT_M_Hdot: np.ndarray
     Ma: np.ndarray

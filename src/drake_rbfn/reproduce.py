@@ -84,7 +84,8 @@ def expected_cost(scenario) -> float:
     """A relative cost estimate of simulating ``scenario``, for longest-first scheduling.
 
     Simulated seconds, doubled for the RBFN controllers (their continuous state costs three
-    derivative evaluations per plant step; measured ~1.8x a computed-torque run).
+    derivative evaluations per plant step): in the table's wall column of ``reproduce`` an
+    RBFN run takes 1.9-2.1x the computed-torque run of the same path.
     """
     return scenario.duration_s * (1.0 if scenario.controller.kind == "ctc" else 2.0)
 
