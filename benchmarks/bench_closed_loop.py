@@ -54,7 +54,7 @@ def _bare_sap_floor(duration: float) -> float:
 
     bar = FiveBar.paper()
     builder = DiagramBuilder()
-    plant, _ = make_discrete_plant(builder, bar.urdf_path, time_step_s=1e-3)
+    plant, _ = make_discrete_plant(builder, bar.urdf_text, time_step_s=1e-3)
     zero = builder.AddSystem(ConstantVectorSource(np.zeros(2)))
     builder.Connect(zero.get_output_port(), plant.get_actuation_input_port())
     diagram = builder.Build()

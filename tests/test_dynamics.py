@@ -277,10 +277,10 @@ def test_relative_frame_terms_equal_the_two_point_differences(bar, workspace_sta
     for s in workspace_states(40):
         psi = dyn.psi(s.q)  # sets the closed configuration
         np.testing.assert_allclose(
-            dyn._closed_constraint_jacobian(), dyn.constraint_jacobian(), rtol=0, atol=1e-15
+            dyn._closed_constraint_jacobian(context), dyn.constraint_jacobian(), rtol=0, atol=1e-15
         )
         v_O = psi @ s.v
-        shortcut = dyn._constraint_bias(v_O)
+        _, shortcut = dyn._bias_terms(context, v_O)
         a_P, a_Q = (
             plant.CalcBiasTranslationalAcceleration(
                 context, JacobianWrtVariable.kV, frame, p, world, world

@@ -78,7 +78,7 @@ def run_pd_demo(
     )
     n = handles.num_positions
     na = len(handles.active_index)
-    select = handles.active_state_selection()
+    select = handles.active_state_selection
     selector = builder.AddNamedSystem("active_state", MatrixGain(select))
     builder.Connect(handles.state_port, selector.get_input_port())
     if not zero_torque:

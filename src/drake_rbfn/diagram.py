@@ -98,7 +98,7 @@ def build_diagram(
         disturbance=s.plant.disturbance,
     )
     na = len(plant.active_index)
-    select = plant.active_state_selection()
+    select = plant.active_state_selection
     systems = {}
 
     def add(name, system):

@@ -18,6 +18,13 @@ active (actuated) joints ``q_a`` and passive joints ``q_p``. Each loop closure i
 
 The passive coordinates for given active ones come from a closed-form (or numerical) forward
 kinematics supplied by the caller (``passive_positions``).
+
+Every evaluation works in a :class:`DynamicsWorkspace`: a plant context (positions, velocities
+and the model's parameters) plus the position-dependent terms cached at its last configuration.
+The object keeps a default one for direct calls; a LeafSystem keeps one per system Context
+(:func:`declare_dynamics_workspace`: a cache entry, with the model's inertial parameters as a
+numeric parameter of the system), so two contexts, two simulators or Monte Carlo runs never
+share mutable model state.
 """
 
 from __future__ import annotations
@@ -26,10 +33,29 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
+from pydrake.common.value import AbstractValue
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import JacobianWrtVariable, JointIndex
+from pydrake.systems.framework import (
+    BasicVector,
+    LeafSystem,
+    NumericParameterIndex,
+    ValueProducer,
+)
 
-from .mechanism import LoopClosure
+from .mechanism import LoopClosure, inertial_parameters, set_inertial_parameters
+
+
+class DynamicsWorkspace:
+    """A plant context and the terms cached at its last closed-chain configuration.
+
+    ``context`` holds the model's parameters; positions and velocities are scratch, set by each
+    evaluation.
+    """
+
+    def __init__(self, context):
+        self.context = context
+        self.config: _Configuration | None = None
 
 
 class ActiveJointDynamics:
@@ -41,8 +67,9 @@ class ActiveJointDynamics:
         active_joints: names of the actuated joints, in the order of ``q_a``.
         passive_positions: ``q_a -> q_p``, the passive joint positions of the closed chain,
             in the order of the plant's remaining positions.
-        context: plant context holding the parameters (e.g. the nominal model's inertias);
-            a default context when omitted.
+
+    The model's parameters are the plant's defaults (parse a COM-scaled model from its URDF
+    text, :func:`~drake_rbfn.mechanism.scaled_urdf_text`); a workspace may carry others.
     """
 
     def __init__(
@@ -51,15 +78,14 @@ class ActiveJointDynamics:
         loop_closures: Sequence[LoopClosure],
         active_joints: Sequence[str],
         passive_positions: Callable[[np.ndarray], np.ndarray],
-        *,
-        context=None,
     ):
         if plant.num_positions() != plant.num_velocities():
             raise ValueError("ActiveJointDynamics needs q = v (revolute or prismatic joints only)")
         if not loop_closures:
             raise ValueError("ActiveJointDynamics needs at least one loop closure")
         self.plant = plant
-        self.context = context if context is not None else plant.CreateDefaultContext()
+        self._default_inertial = inertial_parameters(plant, plant.CreateDefaultContext())
+        self.default_workspace = self.new_workspace()
         n = plant.num_positions()
         self.active_index = np.array(
             [plant.GetJointByName(name).position_start() for name in active_joints]
@@ -83,12 +109,40 @@ class ActiveJointDynamics:
         self._positions_from_active_then_passive = np.argsort(self._active_then_passive)
         self._psi_template = np.zeros((n, self.num_active))
         self._psi_template[self.active_index] = np.eye(self.num_active)
-        self._config = None
         self._damping = np.zeros(n)
         for k in range(plant.num_joints()):
             joint = plant.get_joint(JointIndex(k))
             if joint.num_velocities() == 1:
                 self._damping[joint.velocity_start()] = joint.default_damping_vector()[0]
+
+    @property
+    def context(self):
+        """The default workspace's plant context."""
+        return self.default_workspace.context
+
+    def default_inertial_parameters(self) -> np.ndarray:
+        """The model's inertial parameters (the plant's defaults), 10 per body."""
+        return self._default_inertial.copy()
+
+    def new_workspace(self, inertial=None) -> DynamicsWorkspace:
+        """A workspace of its own: a default plant context, with ``inertial`` parameters if given
+        (:func:`~drake_rbfn.mechanism.inertial_parameters` layout)."""
+        workspace = DynamicsWorkspace(self.plant.CreateDefaultContext())
+        if inertial is not None:
+            self.set_workspace_parameters(workspace, inertial)
+        return workspace
+
+    def set_workspace_parameters(self, workspace: DynamicsWorkspace, inertial) -> None:
+        """Write the inertial parameters into ``workspace`` (and drop its cached terms).
+
+        Parameters equal to the model's defaults are left as parsed, bit for bit.
+        """
+        inertial = np.asarray(inertial, dtype=float)
+        if np.array_equal(inertial, self._default_inertial):
+            workspace.context = self.plant.CreateDefaultContext()
+        else:
+            set_inertial_parameters(self.plant, workspace.context, inertial)
+        workspace.config = None
 
     # ------------------------------------------------------------------ configuration
     def full_positions(self, q_a) -> np.ndarray:
@@ -97,32 +151,34 @@ class ActiveJointDynamics:
         q = np.concatenate((q_a, self._passive_positions(q_a)))
         return q[self._positions_from_active_then_passive]
 
-    def set_positions(self, q_a) -> np.ndarray:
-        """Set the context to the closed-chain configuration at ``q_a``; returns q_O."""
-        return self._configuration(q_a).q_O.copy()
+    def set_positions(self, q_a, *, ws: DynamicsWorkspace | None = None) -> np.ndarray:
+        """Set the workspace's context to the closed-chain configuration at ``q_a``; returns q_O."""
+        return self._configuration(q_a, ws or self.default_workspace).q_O.copy()
 
     # ------------------------------------------------------------------ constraint terms
-    def constraint_jacobian(self) -> np.ndarray:
-        """dH/dq_O at the context's positions, (3 * num_loops) x n."""
+    def constraint_jacobian(self, *, ws: DynamicsWorkspace | None = None) -> np.ndarray:
+        """dH/dq_O at the workspace context's positions, (3 * num_loops) x n."""
+        context = (ws or self.default_workspace).context
         rows = []
         for frame_A, p_AP, frame_B, p_BQ in self._points:
             J_P = self.plant.CalcJacobianTranslationalVelocity(
-                self.context, JacobianWrtVariable.kV, frame_A, p_AP, self._world, self._world
+                context, JacobianWrtVariable.kV, frame_A, p_AP, self._world, self._world
             )
             J_Q = self.plant.CalcJacobianTranslationalVelocity(
-                self.context, JacobianWrtVariable.kV, frame_B, p_BQ, self._world, self._world
+                context, JacobianWrtVariable.kV, frame_B, p_BQ, self._world, self._world
             )
             J_P -= J_Q
             rows.append(J_P)
         return rows[0] if len(rows) == 1 else np.vstack(rows)
 
-    def loop_closure_error(self, q_O) -> np.ndarray:
+    def loop_closure_error(self, q_O, *, ws: DynamicsWorkspace | None = None) -> np.ndarray:
         """H(q_O), m: the separation of each ball constraint's two points (3 per loop)."""
-        self.plant.SetPositions(self.context, q_O)
+        context = (ws or self.default_workspace).context
+        self.plant.SetPositions(context, q_O)
         errors = []
         for frame_A, p_AP, frame_B, p_BQ in self._points:
-            p_P = self.plant.CalcPointsPositions(self.context, frame_A, p_AP, self._world)
-            p_Q = self.plant.CalcPointsPositions(self.context, frame_B, p_BQ, self._world)
+            p_P = self.plant.CalcPointsPositions(context, frame_A, p_AP, self._world)
+            p_Q = self.plant.CalcPointsPositions(context, frame_B, p_BQ, self._world)
             errors.append((p_P - p_Q).ravel())
         return np.concatenate(errors)
 
@@ -132,53 +188,51 @@ class ActiveJointDynamics:
     # v_P/B = v_P - v_Q - w_B x (p_P - p_Q) = v_P - v_Q, and
     # a_P/B = a_P - a_Q - 2 w_B x v_P/B - (terms in p_P - p_Q) = a_P - a_Q,
     # so one Drake call per loop gives what two calls and a subtraction give in general.
-    def _closed_constraint_jacobian(self) -> np.ndarray:
+    def _closed_constraint_jacobian(self, context) -> np.ndarray:
         """dH/dq_O at the context's positions, which must close every loop (P = Q)."""
         rows = [
             self.plant.CalcJacobianTranslationalVelocity(
-                self.context, JacobianWrtVariable.kV, frame_A, p_AP, frame_B, self._world
+                context, JacobianWrtVariable.kV, frame_A, p_AP, frame_B, self._world
             )
             for frame_A, p_AP, frame_B, _ in self._points
         ]
         return rows[0] if len(rows) == 1 else np.vstack(rows)
 
-    def _constraint_bias(self, v_O) -> np.ndarray:
-        """Jdot_H(q, v) v at velocity ``v_O``; the loops must be closed, with J_H v_O = 0."""
-        self.plant.SetVelocities(self.context, v_O)
+    def _bias_terms(self, context, v_O) -> tuple[np.ndarray, np.ndarray]:
+        """(b(v), Jdot_H v) = (C_O(v) v, constraint bias acceleration) at velocity ``v_O``.
+
+        The context's positions must close the loops and ``v_O`` must be a velocity of the
+        closed chain (``Psi v_a``; the polarised evaluations at ``Psi (v_a +- w)`` are too), so
+        that J_H v_O = 0.
+        """
+        self.plant.SetVelocities(context, v_O)
         out = [
             self.plant.CalcBiasTranslationalAcceleration(
-                self.context, JacobianWrtVariable.kV, frame_A, p_AP, frame_B, self._world
+                context, JacobianWrtVariable.kV, frame_A, p_AP, frame_B, self._world
             ).ravel()
             for frame_A, p_AP, frame_B, _ in self._points
         ]
-        return out[0] if len(out) == 1 else np.concatenate(out)
-
-    def _bias_terms(self, v_O) -> tuple[np.ndarray, np.ndarray]:
-        """(b(v), Jdot_H v) = (C_O(v) v, constraint bias acceleration) at velocity ``v_O``.
-
-        ``v_O`` must be a velocity of the closed chain (``Psi v_a``; the polarised evaluations
-        at ``Psi (v_a +- w)`` are too).
-        """
-        a = self._constraint_bias(v_O)
-        return self.plant.CalcBiasTerm(self.context), a
+        a = out[0] if len(out) == 1 else np.concatenate(out)
+        return self.plant.CalcBiasTerm(context), a
 
     # ------------------------------------------------------------------ main quantities
-    def _configuration(self, q_a) -> _Configuration:
-        """Position-dependent terms at ``q_a``, cached for repeated calls at the same q_a.
+    def _configuration(self, q_a, ws: DynamicsWorkspace) -> _Configuration:
+        """Position-dependent terms at ``q_a`` in workspace ``ws``, cached for repeated calls.
 
         The cache is checked against the context's positions too, so a caller that set other
-        positions on ``self.context`` in between never gets stale terms.
+        positions on the workspace's context in between never gets stale terms.
         """
         q_a = np.asarray(q_a, dtype=float)
         key = q_a.tobytes()
-        c = self._config
+        context = ws.context
+        c = ws.config
         if c is not None and c.key == key and np.array_equal(
-            self.plant.GetPositions(self.context), c.q_O
+            self.plant.GetPositions(context), c.q_O
         ):
             return c
         q_O = self.full_positions(q_a)
-        self.plant.SetPositions(self.context, q_O)
-        G = self._closed_constraint_jacobian()[:, self._active_then_passive]
+        self.plant.SetPositions(context, q_O)
+        G = self._closed_constraint_jacobian(context)[:, self._active_then_passive]
         na = self.num_active
         H_a, H_p = G[:, :na], G[:, na:]
         # Least-squares left inverse of H_p (full column rank away from type II singularities);
@@ -186,9 +240,9 @@ class ActiveJointDynamics:
         H_p_pinv = _left_inverse(H_p)
         psi = self._psi_template.copy()
         psi[self.passive_index] = -(H_p_pinv @ H_a)
-        M_O = self.plant.CalcMassMatrix(self.context)
+        M_O = self.plant.CalcMassMatrix(context)
         psiT_M = psi.T @ M_O
-        tau_g = self.plant.CalcGravityGeneralizedForces(self.context)
+        tau_g = self.plant.CalcGravityGeneralizedForces(context)
         c = _Configuration(
             key=key,
             q_O=q_O,
@@ -200,15 +254,21 @@ class ActiveJointDynamics:
         )
         for array in (q_O, psi, M_O, c.psiT_M_Hdot, c.Ma, c.Ga):
             array.flags.writeable = False  # shared by every call at this configuration
-        self._config = c
+        ws.config = c
         return c
 
-    def psi(self, q_a) -> np.ndarray:
-        """Psi = dq_O/dq_a at ``q_a`` (n x num_active); sets the context's positions."""
-        return self._configuration(q_a).psi
+    def psi(self, q_a, *, ws: DynamicsWorkspace | None = None) -> np.ndarray:
+        """Psi = dq_O/dq_a at ``q_a`` (n x num_active); sets the workspace's positions."""
+        return self._configuration(q_a, ws or self.default_workspace).psi
 
     def terms(
-        self, q_a, v_a, w_list: Sequence[np.ndarray] = (), *, with_Ca_v: bool = True
+        self,
+        q_a,
+        v_a,
+        w_list: Sequence[np.ndarray] = (),
+        *,
+        with_Ca_v: bool = True,
+        ws: DynamicsWorkspace | None = None,
     ) -> dict:
         """Everything at one state: Psi, M_O, Ma, Ga, ``Ca v_a`` and ``Ca w`` for each w.
 
@@ -216,15 +276,18 @@ class ActiveJointDynamics:
         (= Ca(q, v) v; None when ``with_Ca_v`` is False) and ``Ca_w`` (list, Ca(q, v) w for each
         w in ``w_list``).
         """
-        c = self._configuration(q_a)
+        ws = ws or self.default_workspace
+        c = self._configuration(q_a, ws)
         psi = c.psi
         v_O = psi @ np.asarray(v_a, dtype=float)
         # Psi^T M_O Psidot w = (Psi^T M_O)[:, passive] (-H_p^+ Hdot_q(v) Psi w)
         Ca_v = None
         if with_Ca_v:
-            b, a = self._bias_terms(v_O)
+            b, a = self._bias_terms(ws.context, v_O)
             Ca_v = psi.T @ b - c.psiT_M_Hdot @ a
-        Ca_w = [self._coriolis_times(c, v_O, np.asarray(w, dtype=float)) for w in w_list]
+        Ca_w = [
+            self._coriolis_times(ws.context, c, v_O, np.asarray(w, dtype=float)) for w in w_list
+        ]
         return {
             "psi": psi,
             "M_O": c.M_O,
@@ -235,14 +298,16 @@ class ActiveJointDynamics:
             "v_O": v_O,
         }
 
-    def _coriolis_times(self, c: _Configuration, v_O: np.ndarray, w: np.ndarray) -> np.ndarray:
+    def _coriolis_times(
+        self, context, c: _Configuration, v_O: np.ndarray, w: np.ndarray
+    ) -> np.ndarray:
         """Ca(q, v) w at configuration ``c`` and open-chain velocity ``v_O``.
 
         Polarisation of the quadratic bias terms: C_O(v) u and Hdot_q(v) u with u = Psi w.
         """
         u = c.psi @ w
-        b_plus, a_plus = self._bias_terms(v_O + u)
-        b_minus, a_minus = self._bias_terms(v_O - u)
+        b_plus, a_plus = self._bias_terms(context, v_O + u)
+        b_minus, a_minus = self._bias_terms(context, v_O - u)
         b_plus -= b_minus
         a_plus -= a_minus
         Ca_w = c.psi.T @ b_plus
@@ -250,46 +315,74 @@ class ActiveJointDynamics:
         Ca_w *= 0.25
         return Ca_w
 
-    def mass_matrix(self, q_a) -> np.ndarray:
+    def mass_matrix(self, q_a, *, ws: DynamicsWorkspace | None = None) -> np.ndarray:
         """Ma(q_a) = Psi^T M_O Psi."""
-        return self._configuration(q_a).Ma.copy()
+        return self._configuration(q_a, ws or self.default_workspace).Ma.copy()
 
-    def coriolis_matrix(self, q_a, v_a) -> np.ndarray:
-        """Ca(q_a, v_a) as a matrix (its columns are Ca e_k)."""
-        basis = np.eye(self.num_active)
-        return np.column_stack(self.terms(q_a, v_a, list(basis), with_Ca_v=False)["Ca_w"])
-
-    def active_dynamics(self, q_a, v_a) -> tuple[np.ndarray, np.ndarray]:
-        """(Ma, Ca) at the state (q_a, v_a)."""
-        t = self.terms(q_a, v_a, list(np.eye(self.num_active)), with_Ca_v=False)
+    def active_dynamics(
+        self, q_a, v_a, *, ws: DynamicsWorkspace | None = None
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """(Ma, Ca) at the state (q_a, v_a); Ca's columns are Ca e_k."""
+        t = self.terms(q_a, v_a, list(np.eye(self.num_active)), with_Ca_v=False, ws=ws)
         return t["Ma"], np.column_stack(t["Ca_w"])
 
-    def inverse_dynamics(self, q_a, v_a, vdot_ref, v_ref) -> np.ndarray:
+    def inverse_dynamics(
+        self, q_a, v_a, vdot_ref, v_ref, *, ws: DynamicsWorkspace | None = None
+    ) -> np.ndarray:
         """Ma(q) vdot_ref + Ca(q, v) v_ref + Ga(q): the model torque of the controllers."""
-        c = self._configuration(q_a)
+        ws = ws or self.default_workspace
+        c = self._configuration(q_a, ws)
         v_O = c.psi @ np.asarray(v_a, dtype=float)
-        tau = self._coriolis_times(c, v_O, np.asarray(v_ref, dtype=float))
+        tau = self._coriolis_times(ws.context, c, v_O, np.asarray(v_ref, dtype=float))
         tau += c.Ma @ np.asarray(vdot_ref, dtype=float)
         tau += c.Ga
         return tau
 
-    def forward_dynamics(self, q_a, v_a, u, generalized_force=None) -> np.ndarray:
+    def forward_dynamics(
+        self, q_a, v_a, u, generalized_force=None, *, ws: DynamicsWorkspace | None = None
+    ) -> np.ndarray:
         """vdot_a of the closed chain under actuation ``u`` and open-chain forces.
 
         ``Ma vdot_a = Psi^T (B u + Q_O - d v_O) - Ca v_a - Ga`` with ``B`` the actuation matrix,
         ``Q_O`` the applied generalized force of the open chain and ``d`` the joint damping.
         """
-        t = self.terms(q_a, v_a)
+        t = self.terms(q_a, v_a, ws=ws)
         tau_O = self._B @ np.asarray(u, dtype=float) - self._damping * t["v_O"]
         if generalized_force is not None:
             tau_O = tau_O + np.asarray(generalized_force, dtype=float)
         rhs = t["psi"].T @ tau_O - t["Ca_v"] - t["Ga"]
         return np.linalg.solve(t["Ma"], rhs)
 
-    def kinetic_energy(self, q_a, v_a) -> float:
-        M = self.mass_matrix(q_a)
+    def kinetic_energy(self, q_a, v_a, *, ws: DynamicsWorkspace | None = None) -> float:
+        M = self.mass_matrix(q_a, ws=ws)
         v_a = np.asarray(v_a, dtype=float)
         return 0.5 * float(v_a @ M @ v_a)
+
+
+def declare_dynamics_workspace(system: LeafSystem, dynamics: ActiveJointDynamics):
+    """Give ``system`` the model's parameters in its Context and a workspace per Context.
+
+    Declares a numeric parameter ``inertial`` (:func:`~drake_rbfn.mechanism.inertial_parameters`
+    layout; default: the model's) and a cache entry holding a :class:`DynamicsWorkspace` whose
+    plant context carries those parameters (recomputed when they change). Returns
+    ``(parameter_index, workspace_of)`` with ``workspace_of(context) -> DynamicsWorkspace``.
+    The workspace's positions and velocities are scratch: every evaluation sets what it uses.
+    """
+    index = NumericParameterIndex(
+        system.DeclareNumericParameter(BasicVector(dynamics.default_inertial_parameters()))
+    )
+
+    def calc(context, value):
+        dynamics.set_workspace_parameters(
+            value.get_mutable_value(), context.get_numeric_parameter(index).value()
+        )
+
+    entry = system.DeclareCacheEntry(
+        "dynamics_workspace",
+        ValueProducer(allocate=lambda: AbstractValue.Make(dynamics.new_workspace()), calc=calc),
+        {system.numeric_parameter_ticket(index)},
+    )
+    return index, entry.Eval
 
 
 @dataclass(frozen=True)

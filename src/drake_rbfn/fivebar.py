@@ -3,7 +3,8 @@
 ``FiveBar`` reads everything from the URDF (link lengths from the joint frames and the ball
 constraint, inertias from the links), so ``models/fivebar.urdf`` is the single source of the
 model's numbers. The nominal model of the controllers is the same URDF with every COM distance
-scaled in code (``FiveBar.paper(com_scale=0.9)``).
+scaled (``FiveBar.paper(com_scale=0.9)``): the scaled text (:attr:`FiveBar.urdf_text`) is parsed,
+so the scaled inertias are the plant's default parameters and every context holds them.
 
 Plant coordinates (the URDF's joints): ``q_O = [a1, p1, a2, p2]`` in the plant's position order,
 where ``a_i`` are the active angles and ``p_i = theta_pi - theta_ai`` the relative elbow angles.
@@ -18,7 +19,7 @@ import numpy as np
 
 from .dynamics import ActiveJointDynamics
 from .kinematics import DEFAULT_MIN_MARGIN, FiveBarGeometry, FiveBarKinematics
-from .mechanism import fivebar_urdf, make_open_chain_plant, read_loop_closures, scale_com_distances
+from .mechanism import fivebar_urdf, make_open_chain_plant, read_loop_closures, scaled_urdf_text
 
 ACTIVE_JOINTS = ("a1", "a2")
 PASSIVE_JOINTS = ("p1", "p2")
@@ -55,13 +56,11 @@ class FiveBar:
     ):
         self.urdf_path = Path(urdf_path) if urdf_path is not None else fivebar_urdf()
         self.com_scale = float(com_scale)
-        self.plant = make_open_chain_plant(self.urdf_path)
+        self.urdf_text = scaled_urdf_text(self.urdf_path, self.com_scale)
+        self.plant = make_open_chain_plant(self.urdf_text)
         self.loop_closures = read_loop_closures(self.urdf_path)
         self.geometry = geometry_from_plant(self.plant, self.loop_closures)
         self.kinematics = FiveBarKinematics(self.geometry, min_margin=min_margin)
-        context = self.plant.CreateDefaultContext()
-        if com_scale != 1.0:
-            scale_com_distances(self.plant, context, com_scale)
         self.position_index = {
             name: self.plant.GetJointByName(name).position_start()
             for name in ACTIVE_JOINTS + PASSIVE_JOINTS
@@ -74,7 +73,6 @@ class FiveBar:
             self.loop_closures,
             ACTIVE_JOINTS,
             self.passive_relative_angles,
-            context=context,
         )
         if not np.array_equal(self.dynamics.passive_index, np.sort(self.passive_index)):
             raise ValueError("unexpected joint layout in the five-bar URDF")

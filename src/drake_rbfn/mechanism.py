@@ -9,10 +9,16 @@ here (:func:`read_loop_closures`) and the plant is built from the same file.
 * :func:`make_open_chain_plant` - the same model cut open (constraints removed), continuous;
   used for the active-joint dynamics (mass matrix, bias terms, Jacobians), which do not
   depend on the time step.
+* :func:`scaled_urdf_text` - the URDF with every link's COM offset scaled (the paper's nominal
+  model, or a mismatched true robot). The model's parameters are the parsed plant's *defaults*,
+  so every context the plant (or a diagram holding it) creates simulates that model.
+* :func:`inertial_parameters` / :func:`set_inertial_parameters` - every body's inertial data as
+  one vector, for systems that keep a model's parameters in their own Context.
 """
 
 from __future__ import annotations
 
+import re
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass
 from importlib import resources
@@ -22,11 +28,12 @@ import numpy as np
 from pydrake.multibody.parsing import Parser
 from pydrake.multibody.plant import (
     AddMultibodyPlant,
+    AddMultibodyPlantSceneGraph,
     DiscreteContactApproximation,
     MultibodyPlant,
     MultibodyPlantConfig,
 )
-from pydrake.multibody.tree import BodyIndex, SpatialInertia
+from pydrake.multibody.tree import BodyIndex, RotationalInertia, SpatialInertia
 
 DRAKE_NS = "http://drake.mit.edu"
 
@@ -86,18 +93,54 @@ def read_loop_closures(urdf_path: str | Path) -> list[LoopClosure]:
     return closures
 
 
-def make_open_chain_plant(urdf_path: str | Path) -> MultibodyPlant:
-    """Continuous, finalized MultibodyPlant of the URDF with its loop constraints removed."""
-    plant = MultibodyPlant(time_step=0.0)
-    Parser(plant).AddModels(str(urdf_path))
+def _add_model(plant: MultibodyPlant, urdf_text: str) -> None:
+    Parser(plant).AddModelsFromString(urdf_text, "urdf")
+
+
+def scaled_urdf_text(urdf_path: str | Path, com_scale: float = 1.0) -> str:
+    """The URDF's text with every link's COM offset (``<inertial><origin xyz>``) x ``com_scale``.
+
+    Mass and rotational inertia about the COM are kept, as in the paper's nominal model
+    (r_ij -> 0.9 r_ij, everything else equal). ``com_scale = 1`` returns the file unchanged.
+    """
+    if not (np.isfinite(com_scale) and com_scale > 0):
+        raise ValueError(f"com_scale = {com_scale!r}: expected a finite factor > 0")
+    text = Path(urdf_path).read_text()
+    if com_scale == 1.0:
+        return text
+
+    def scale_origin(match: re.Match) -> str:
+        inertial = match.group(0)
+        origin = re.search(r'<origin\b[^>]*\bxyz="([^"]*)"', inertial)
+        if origin is None:  # COM at the link frame's origin: nothing to scale
+            return inertial
+        xyz = " ".join(repr(com_scale * float(x)) for x in origin.group(1).split())
+        start, end = origin.span(1)
+        return inertial[:start] + xyz + inertial[end:]
+
+    return re.sub(r"<inertial>.*?</inertial>", scale_origin, text, flags=re.DOTALL)
+
+
+def make_open_chain_plant(urdf_text: str, *, builder=None):
+    """Continuous, finalized MultibodyPlant of the URDF text with its loop constraints removed.
+
+    With ``builder``, the plant is added to it with a SceneGraph (e.g. to draw a recorded
+    motion) and ``(plant, scene_graph)`` is returned; otherwise the plant alone.
+    """
+    scene_graph = None
+    if builder is None:
+        plant = MultibodyPlant(time_step=0.0)
+    else:
+        plant, scene_graph = AddMultibodyPlantSceneGraph(builder, 0.0)
+    _add_model(plant, urdf_text)
     for constraint_id in plant.GetConstraintIds():
         plant.RemoveConstraint(constraint_id)
     plant.Finalize()
-    return plant
+    return plant if builder is None else (plant, scene_graph)
 
 
-def make_discrete_plant(builder, urdf_path: str | Path, *, time_step_s: float):
-    """Add the discrete SAP MultibodyPlant (constraints active) to ``builder``.
+def make_discrete_plant(builder, urdf_text: str, *, time_step_s: float):
+    """Add the discrete SAP MultibodyPlant (constraints active) of the URDF text to ``builder``.
 
     Returns ``(plant, scene_graph)``. Drake supports the ball constraint only in discrete
     SAP plants.
@@ -106,26 +149,47 @@ def make_discrete_plant(builder, urdf_path: str | Path, *, time_step_s: float):
         raise ValueError(f"time_step_s = {time_step_s!r}: expected a finite step > 0 s")
     config = MultibodyPlantConfig(time_step=time_step_s, discrete_contact_approximation="sap")
     plant, scene_graph = AddMultibodyPlant(config, builder)
-    Parser(plant).AddModels(str(urdf_path))
+    _add_model(plant, urdf_text)
     plant.Finalize()
     assert plant.get_discrete_contact_approximation() == DiscreteContactApproximation.kSap
     return plant, scene_graph
 
 
-def scale_com_distances(plant: MultibodyPlant, context, com_scale: float) -> None:
-    """Scale every link's COM offset from its frame origin by ``com_scale``, in ``context``.
+INERTIAL_PARAMETERS_PER_BODY = 10
+"""[m (kg), p_com (3, m, body frame), I about the COM (Ixx, Iyy, Izz, Ixy, Ixz, Iyz; kg m^2)]."""
 
-    Mass and rotational inertia about the COM are kept, as in the paper's nominal model
-    (r_ij -> 0.9 r_ij, everything else equal).
+
+def _bodies(plant: MultibodyPlant):
+    world = plant.world_body().index()
+    return [plant.get_body(BodyIndex(k)) for k in range(plant.num_bodies()) if k != world]
+
+
+def inertial_parameters(plant: MultibodyPlant, context) -> np.ndarray:
+    """Every body's inertial data in ``context``, body by body (world excluded), as one vector.
+
+    See :data:`INERTIAL_PARAMETERS_PER_BODY` for each body's 10 entries.
     """
-    if not (np.isfinite(com_scale) and com_scale > 0):
-        raise ValueError(f"com_scale = {com_scale!r}: expected a finite factor > 0")
-    for k in range(plant.num_bodies()):
-        body = plant.get_body(BodyIndex(k))
-        if body.index() == plant.world_body().index():
-            continue
-        M = body.default_spatial_inertia()
-        p_com = M.get_com()
-        I_com = M.Shift(p_com).CalcRotationalInertia()  # about the COM, body frame
-        M_new = SpatialInertia.MakeFromCentralInertia(M.get_mass(), com_scale * p_com, I_com)
-        body.SetSpatialInertiaInBodyFrame(context, M_new)
+    rows = []
+    for body in _bodies(plant):
+        M = body.CalcSpatialInertiaInBodyFrame(context)
+        p = M.get_com()
+        I_com = M.Shift(p).CalcRotationalInertia()  # about the COM, body frame
+        rows.append(np.concatenate([[M.get_mass()], p, I_com.get_moments(), I_com.get_products()]))
+    return np.concatenate(rows)
+
+
+def set_inertial_parameters(plant: MultibodyPlant, context, theta) -> None:
+    """Write :func:`inertial_parameters`' vector ``theta`` into ``context``."""
+    bodies = _bodies(plant)
+    theta = np.asarray(theta, dtype=float)
+    if theta.shape != (INERTIAL_PARAMETERS_PER_BODY * len(bodies),):
+        raise ValueError(
+            f"inertial parameters of shape {theta.shape}: expected "
+            f"({INERTIAL_PARAMETERS_PER_BODY * len(bodies)},), 10 per body"
+        )
+    for body, row in zip(bodies, theta.reshape(len(bodies), -1), strict=True):
+        m, p, moments, products = row[0], row[1:4], row[4:7], row[7:10]
+        I_com = RotationalInertia(*moments, *products)
+        body.SetSpatialInertiaInBodyFrame(
+            context, SpatialInertia.MakeFromCentralInertia(m, p, I_com)
+        )

@@ -20,7 +20,7 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import Adder
 
 from .fivebar import ACTIVE_JOINTS, FiveBar
-from .mechanism import make_discrete_plant, scale_com_distances
+from .mechanism import make_discrete_plant
 from .systems.disturbance import StepDisturbance
 from .systems.joint_friction import JointFriction
 from .systems.reduced_plant import ReducedPlant
@@ -64,27 +64,17 @@ class PlantHandles:
     actuation_port: object
     num_positions: int
     active_index: np.ndarray
-    com_scale: float = 1.0
-
-    def active_state_selection(self) -> np.ndarray:
-        """The matrix taking the plant state [q_O; v_O] to the active state [q_a; v_a]."""
-        n, na = self.num_positions, len(self.active_index)
-        select = np.zeros((2 * na, 2 * n))
-        for k, i in enumerate(self.active_index):
-            select[k, i] = 1.0
-            select[na + k, n + i] = 1.0
-        return select
+    active_state_selection: np.ndarray  # [q_O; v_O] -> [q_a; v_a]
 
     def set_initial_state(self, root_context, q_O, v_O) -> None:
         """Write the plant state (MultibodyPlant layout) into the diagram's ``root_context``.
 
-        For the SAP plant this also sets the true model's parameters (COM scale) in the
-        context; the reduced plant carries them in its FiveBar.
+        The model's parameters are already the plant's defaults (built from the COM-scaled
+        URDF, or held as the reduced plant's parameters), so any context simulates the
+        scenario's robot; this sets the state only.
         """
         context = self.plant.GetMyMutableContextFromRoot(root_context)
         if self.kind == "sap":
-            if self.com_scale != 1.0:
-                scale_com_distances(self.plant, context, self.com_scale)
             self.plant.SetPositionsAndVelocities(context, np.concatenate([q_O, v_O]))
         else:
             self.plant.set_active_state(context, q_O[self.active_index], v_O[self.active_index])
@@ -102,7 +92,7 @@ def add_plant(
     """Add the plant ``kind`` with its friction and disturbance to ``builder``.
 
     ``bar`` supplies the (true) model: the reduced plant integrates its dynamics, and the SAP
-    plant (loaded from the same URDF) gets its COM scale in :meth:`PlantHandles.set_initial_state`.
+    plant is parsed from its (COM-scaled) URDF text.
     """
     if kind not in PLANT_KINDS:
         raise ValueError(f"plant kind = {kind!r}: expected one of {', '.join(PLANT_KINDS)}")
@@ -111,13 +101,15 @@ def add_plant(
     n = bar.num_positions
     scene_graph = None
     if kind == "sap":
-        plant, scene_graph = make_discrete_plant(builder, bar.urdf_path, time_step_s=time_step_s)
-        active_index = np.array(
-            [plant.GetJointByName(j).velocity_start() for j in ACTIVE_JOINTS]
-        )
+        plant, scene_graph = make_discrete_plant(builder, bar.urdf_text, time_step_s=time_step_s)
+        joints = [plant.GetJointByName(j) for j in ACTIVE_JOINTS]
+        active_index = np.array([j.velocity_start() for j in joints])
+        selection = plant.MakeStateSelectorMatrix([j.index() for j in joints])
     else:
         plant = builder.AddNamedSystem("plant", ReducedPlant(bar))
         active_index = bar.active_index
+        joints = [bar.plant.GetJointByName(j) for j in ACTIVE_JOINTS]
+        selection = bar.plant.MakeStateSelectorMatrix([j.index() for j in joints])
     f_sys = builder.AddNamedSystem(
         "joint_friction",
         JointFriction(
@@ -153,7 +145,7 @@ def add_plant(
         actuation_port=plant.GetInputPort("actuation"),
         num_positions=n,
         active_index=np.asarray(active_index),
-        com_scale=bar.com_scale,
+        active_state_selection=selection,
     )
 
 

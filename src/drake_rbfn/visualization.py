@@ -38,12 +38,11 @@ from pathlib import Path
 
 import numpy as np
 from pydrake.geometry import Meshcat, MeshcatVisualizer, Rgba
-from pydrake.multibody.parsing import Parser
-from pydrake.multibody.plant import AddMultibodyPlantSceneGraph
 from pydrake.systems.framework import DiagramBuilder
 
 from .diagram import DiagramHandles, build_diagram
 from .fivebar import FiveBar
+from .mechanism import make_open_chain_plant
 from .scenario import Scenario
 from .simulate import SimulationResult, run
 
@@ -340,11 +339,7 @@ class Animation:
 def _visual_plant(model: FiveBar, meshcat: Meshcat):
     """A visual-only MultibodyPlant of the URDF (constraints removed) with a visualizer."""
     builder = DiagramBuilder()
-    plant, scene_graph = AddMultibodyPlantSceneGraph(builder, 0.0)
-    Parser(plant).AddModels(str(model.urdf_path))
-    for constraint_id in plant.GetConstraintIds():
-        plant.RemoveConstraint(constraint_id)
-    plant.Finalize()
+    plant, scene_graph = make_open_chain_plant(model.urdf_text, builder=builder)
     visualizer = MeshcatVisualizer.AddToBuilder(builder, scene_graph, meshcat)
     return builder.Build(), plant, visualizer
 

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from pydrake.systems.framework import BasicVector, LeafSystem
 
+from ..dynamics import declare_dynamics_workspace
 from ..fivebar import FiveBar
 
 
@@ -14,6 +15,11 @@ class NominalDynamics(LeafSystem):
     (v_ref = v_r, vdot_ref = vdot_r), the computed-torque one (eq 57) feeds it v_ref = v and
     vdot_ref = vdot_d + Kv Edot + Kp E. Ma^, Ca^, Ga^ come from the general active-joint dynamics
     of the nominal FiveBar (the URDF with its COM distances scaled), through MultibodyPlant.
+
+    The nominal model's inertial parameters are a numeric parameter of this system
+    (``inertial``, :func:`~drake_rbfn.mechanism.inertial_parameters` layout, default the
+    nominal FiveBar's), and each Context has its own plant context in a cache entry, so
+    contexts never share model state.
 
     .. pydrake_system::
 
@@ -37,6 +43,9 @@ class NominalDynamics(LeafSystem):
     def __init__(self, nominal: FiveBar):
         super().__init__()
         self._dynamics = nominal.dynamics
+        self.inertial_parameter_index, self._workspace = declare_dynamics_workspace(
+            self, nominal.dynamics
+        )
         na = nominal.dynamics.num_active
         self._q = self.DeclareVectorInputPort("q", na)
         self._v = self.DeclareVectorInputPort("v", na)
@@ -48,7 +57,8 @@ class NominalDynamics(LeafSystem):
             self._calc_tau,
             prerequisites_of_calc={
                 p.ticket() for p in (self._q, self._v, self._v_ref, self._vdot_ref)
-            },
+            }
+            | {self.numeric_parameter_ticket(self.inertial_parameter_index)},
         )
 
     def _calc_tau(self, context, output):
@@ -57,5 +67,6 @@ class NominalDynamics(LeafSystem):
             self._v.Eval(context),
             self._vdot_ref.Eval(context),
             self._v_ref.Eval(context),
+            ws=self._workspace(context),
         )
         output.SetFromVector(tau)

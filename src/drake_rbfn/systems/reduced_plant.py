@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 from pydrake.systems.framework import BasicVector, LeafSystem
 
+from ..dynamics import declare_dynamics_workspace
 from ..fivebar import FiveBar
 
 
@@ -16,6 +17,10 @@ class ReducedPlant(LeafSystem):
     from the closed-form forward kinematics: the loop closure holds exactly by construction.
     Its ports have the MultibodyPlant's names and layouts, so either plant can be wired into the
     same diagram; with it the whole diagram is continuous and fully error-controlled.
+
+    The model's inertial parameters are a numeric parameter of this system (``inertial``,
+    :func:`~drake_rbfn.mechanism.inertial_parameters` layout, default the FiveBar's), and each
+    Context has its own plant context in a cache entry, so contexts never share model state.
 
     .. pydrake_system::
 
@@ -38,6 +43,9 @@ class ReducedPlant(LeafSystem):
         super().__init__()
         self._bar = bar
         self._dyn = bar.dynamics
+        self.inertial_parameter_index, self._workspace = declare_dynamics_workspace(
+            self, bar.dynamics
+        )
         n = bar.num_positions
         na = len(bar.active_index)
         self._n, self._na = n, na
@@ -64,8 +72,9 @@ class ReducedPlant(LeafSystem):
     def _calc_state(self, context, output):
         x = context.get_continuous_state_vector().CopyToVector()
         q_a, v_a = x[: self._na], x[self._na :]
-        q_O = self._dyn.set_positions(q_a)  # one kinematics solve, cached for psi below
-        v_O = self._dyn.psi(q_a) @ v_a
+        ws = self._workspace(context)
+        q_O = self._dyn.set_positions(q_a, ws=ws)  # one kinematics solve, cached for psi below
+        v_O = self._dyn.psi(q_a, ws=ws) @ v_a
         output.SetFromVector(np.concatenate([q_O, v_O]))
 
     def DoCalcTimeDerivatives(self, context, derivatives):
@@ -73,5 +82,5 @@ class ReducedPlant(LeafSystem):
         q_a, v_a = x[: self._na], x[self._na :]
         u = self._u.Eval(context) if self._u.HasValue(context) else np.zeros(self._u.size())
         f = self._f.Eval(context) if self._f.HasValue(context) else None
-        vdot = self._dyn.forward_dynamics(q_a, v_a, u, f)
+        vdot = self._dyn.forward_dynamics(q_a, v_a, u, f, ws=self._workspace(context))
         derivatives.get_mutable_vector().SetFromVector(np.concatenate([v_a, vdot]))
