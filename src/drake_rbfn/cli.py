@@ -48,6 +48,21 @@ def _cmd_reproduce(args) -> int:
     return 0
 
 
+def _cmd_compare(args) -> int:
+    from .compare import compare
+
+    start = time.perf_counter()
+    try:
+        compare(args.out, plant=args.plant, jobs=args.jobs, duration_s=args.duration,
+                figures=not args.no_figures)
+    except RuntimeError as error:  # failed cases; the others are written
+        print(f"drake-rbfn compare: {error}", file=sys.stderr)
+        return 1
+    print(f"whole command {time.perf_counter() - start:.1f} s")
+    print((args.out / "comparison.md").read_text())
+    return 0
+
+
 def _cmd_simulate(args) -> int:
     import json
 
@@ -234,6 +249,18 @@ def make_parser() -> argparse.ArgumentParser:
     rep.add_argument("--animate", action="store_true",
                      help="also write animations/CASE.html, a Meshcat recording of each case")
     rep.set_defaults(func=_cmd_reproduce)
+
+    cmp_ = sub.add_parser(
+        "compare",
+        help="run every controller on both paths; write comparison.json, comparison.md, figures/",
+    )
+    cmp_.add_argument("--out", type=Path, default=Path("out/comparison"), help="output folder")
+    cmp_.add_argument("--plant", choices=["sap", "reduced"], default="sap")
+    cmp_.add_argument("--jobs", type=int, default=None, help="worker processes (default: 2)")
+    cmp_.add_argument("--duration", type=_positive_float, default=None,
+                      help="simulated time of every case, s (default: each scenario's)")
+    cmp_.add_argument("--no-figures", action="store_true", help="skip the figures")
+    cmp_.set_defaults(func=_cmd_compare)
 
     sim = sub.add_parser(
         "simulate", help="run one scenario (a name or a YAML path); write time series + metrics"

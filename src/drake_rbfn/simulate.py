@@ -63,6 +63,17 @@ class SimulationResult:
         return W, c, sigma
 
 
+    def adapted_parameters(self) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+        """The controller's adapted parameters over time: ``{name: (t (M,), values (M, ...))}``.
+
+        RBFN banks give ``W``, ``c`` and ``sigma``; a controller without adaptation none.
+        """
+        if self.rbfn_parameters is None:
+            return {}
+        W, c, sigma = self.rbfn_arrays()
+        return {"W": (self.rbfn_t, W), "c": (self.rbfn_t, c), "sigma": (self.rbfn_t, sigma)}
+
+
 def _aligned(log, t_ref: np.ndarray) -> np.ndarray:
     """Logged samples at the times ``t_ref`` (duplicates at equal times: keep the last)."""
     t = log.sample_times()

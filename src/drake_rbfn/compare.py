@@ -1,0 +1,229 @@
+"""Every controller on the same scenarios: ``drake-rbfn compare``.
+
+``compare(out_dir)`` runs :data:`COMPARISON_CASES` (computed torque, the paper's two RBFN
+variants and the controllers beyond the paper, on the linear and the circular path) on one
+plant, in worker processes, and writes
+
+* ``comparison.json`` - per case: the path, the controller (kind, law, inputs), the plant and
+  its step, the metric window, the end-effector RMS errors and their norm, the max error, the
+  peak torque per joint over [0, T], the loop-closure error and the adapted parameters' range at
+  T; plus each path's baseline (its computed-torque case) and every case's error ratio to it,
+* ``comparison.md`` - the table,
+* ``figures/compare_<path>.png|svg`` - each path's error norm over time of every controller,
+  and ``figures/compare_rms.png|svg`` - the RMS error norm per controller.
+
+Which case belongs to which path, and which is the baseline, is read from the scenarios'
+fields (``trajectory.kind``, ``controller.kind == "ctc"``), never from their names.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+import matplotlib.pyplot as plt
+import numpy as np
+
+from .plots import save_figure
+from .reproduce import drake_version, run_cases
+from .scenario import load_scenario
+from .simulate import SimulationResult
+
+COMPARISON_CASES = (
+    "linear_ctc",
+    "linear_weights",
+    "linear_full",
+    "circle_ctc",
+    "circle_weights",
+    "circle_full",
+)
+"""The scenarios ``compare`` runs (names of ``scenarios/*.yaml``)."""
+
+
+def _controller(scenario) -> dict:
+    c = scenario.controller
+    if c.kind.startswith("rbfn"):
+        rbfn = c.rbfn
+        law = getattr(rbfn, "law", "paper")
+        inputs = [
+            {"signal": i.signal, "scale": i.scale} for i in getattr(rbfn, "inputs", [])
+        ] or [{"signal": "e", "scale": 1.0}, {"signal": "edot", "scale": 1.0}]
+        return {"kind": c.kind, "law": law, "inputs": inputs}
+    if c.kind == "slotine_li":
+        return {"kind": c.kind, "law": "slotine_li", "inputs": ["q", "v", "v_r", "vdot_r"]}
+    return {"kind": c.kind, "law": None, "inputs": ["q", "v", "q_d", "v_d", "vdot_d"]}
+
+
+def adapted_final(result: SimulationResult) -> dict:
+    """``{state name: [min, max]}`` of the controller's adapted parameters at the last sample."""
+    out = {}
+    for name, (_, values) in result.adapted_parameters().items():
+        final = np.asarray(values[-1], dtype=float)
+        out[name] = [float(final.min()), float(final.max())]
+    return out
+
+
+def case_entry(result: SimulationResult) -> dict:
+    """The comparison.json entry of one run."""
+    s = result.scenario
+    m = result.metrics
+    rms = m["ee_rms_error_m"]
+    return {
+        "trajectory": s.trajectory.kind,
+        "controller": _controller(s),
+        "plant": s.plant.kind,
+        "time_step_s": s.plant.time_step_s,
+        "metric_window_s": [s.metric_window_start_s, s.duration_s],
+        "ee_rms_error_m": rms,
+        "ee_rms_error_norm_m": float(math.hypot(*rms.values())),
+        "ee_max_error_m": m["ee_max_error_m"],
+        "peak_torque_Nm": m["peak_torque_Nm"],
+        "max_loop_closure_error_m": m["max_loop_closure_error_m"],
+        "adapted_final": adapted_final(result),
+        "wall_time_s": m["wall_time_s"],
+    }
+
+
+def comparison(results: dict[str, SimulationResult], failures: dict | None = None) -> dict:
+    """The comparison.json content of ``results`` (name -> run)."""
+    cases = {name: case_entry(r) for name, r in results.items()}
+    baseline = {}
+    for name, r in results.items():
+        if r.scenario.controller.kind == "ctc":
+            path = r.scenario.trajectory.kind
+            if path in baseline:
+                raise ValueError(
+                    f"two computed-torque cases on the {path} path ({baseline[path]}, {name}): "
+                    "expected one baseline per path"
+                )
+            baseline[path] = name
+    for entry in cases.values():
+        base = baseline.get(entry["trajectory"])
+        entry["error_ratio_to_baseline"] = (
+            entry["ee_rms_error_norm_m"] / cases[base]["ee_rms_error_norm_m"] if base else None
+        )
+        entry["peak_torque_ratio_to_baseline"] = (
+            [a / b for a, b in zip(entry["peak_torque_Nm"], cases[base]["peak_torque_Nm"],
+                                   strict=True)] if base else None
+        )
+    return {
+        "drake_version": drake_version(),
+        "baseline": baseline,
+        "cases": cases,
+        "failed": dict(failures or {}),
+    }
+
+
+def comparison_table(summary: dict) -> str:
+    """Markdown table of a comparison (errors in mm, ratios to the path's baseline)."""
+    lines = [
+        "| case | path | controller | law | RMS e_X [mm] | RMS e_Y [mm] | RMS norm [mm] "
+        "| / baseline | peak tau [N m] | / baseline | wall [s] |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for name, c in summary["cases"].items():
+        rms = c["ee_rms_error_m"]
+        ratio = c["error_ratio_to_baseline"]
+        peak_ratio = c["peak_torque_ratio_to_baseline"]
+        lines.append(
+            f"| {name} | {c['trajectory']} | {c['controller']['kind']} "
+            f"| {c['controller']['law'] or '-'} | {1e3 * rms['x']:.4f} | {1e3 * rms['y']:.4f} "
+            f"| {1e3 * c['ee_rms_error_norm_m']:.4f} "
+            f"| {'-' if ratio is None else f'{ratio:.3g}'} "
+            f"| {', '.join(f'{x:.2f}' for x in c['peak_torque_Nm'])} "
+            f"| {'-' if peak_ratio is None else ', '.join(f'{x:.2f}' for x in peak_ratio)} "
+            f"| {c['wall_time_s']:.1f} |"
+        )
+    return "\n".join(lines) + "\n"
+
+
+def comparison_figures(results: dict[str, SimulationResult], out_dir: Path) -> list[Path]:
+    """Each path's error norm over time of every controller, and the RMS per controller."""
+    written = []
+    paths = sorted({r.scenario.trajectory.kind for r in results.values()})
+    for path in paths:
+        fig, ax = plt.subplots(figsize=(8, 4.5), constrained_layout=True)
+        for name, r in results.items():
+            if r.scenario.trajectory.kind != path:
+                continue
+            error = np.linalg.norm(r.p - r.p_d, axis=1)
+            ax.semilogy(r.t, np.maximum(1e3 * error, 1e-6), label=name, linewidth=1.0)
+        ax.set_xlabel("t [s]")
+        ax.set_ylabel("end-effector error norm [mm]")
+        ax.set_title(f"{path} path: every controller")
+        ax.grid(True, which="both", alpha=0.3)
+        ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.15), ncol=3, fontsize="small")
+        written += save_figure(fig, out_dir / f"compare_{path}")
+        plt.close(fig)
+    fig, ax = plt.subplots(figsize=(8, 4.5), constrained_layout=True)
+    names = list(results)
+    values = [1e3 * math.hypot(*results[n].metrics["ee_rms_error_m"].values()) for n in names]
+    colours = ["tab:red" if results[n].scenario.controller.kind == "ctc" else "tab:blue"
+               for n in names]
+    ax.bar(range(len(names)), values, color=colours)
+    ax.set_yscale("log")
+    ax.set_xticks(range(len(names)), names, rotation=45, ha="right")
+    ax.set_ylabel("RMS end-effector error norm [mm]")
+    ax.set_title("RMS error over the metric window (computed torque in red)")
+    ax.grid(True, axis="y", which="both", alpha=0.3)
+    written += save_figure(fig, out_dir / "compare_rms")
+    plt.close(fig)
+    return written
+
+
+def compare(
+    out_dir: str | Path,
+    *,
+    cases=COMPARISON_CASES,
+    plant: str = "sap",
+    jobs: int | None = None,
+    duration_s: float | None = None,
+    figures: bool = True,
+    log: Callable[[str], None] = print,
+) -> dict:
+    """Run ``cases`` on ``plant``; write comparison.json, comparison.md and figures/.
+
+    A case that fails does not stop the others: it is listed under ``"failed"`` and a
+    ``RuntimeError`` naming it is raised once everything is written.
+    """
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    jobs = jobs if jobs is not None else min(2, os.cpu_count() or 1)
+    scenarios = {}
+    for name in cases:
+        s = load_scenario(name)
+        s.plant.kind = plant
+        if duration_s is not None:
+            s.duration_s = duration_s
+        scenarios[name] = s
+    log(f"Comparing {len(scenarios)} cases on the {plant} plant, {jobs} jobs")
+    start = time.perf_counter()
+    failures = {}
+    results = run_cases(scenarios, jobs=jobs, log=log, failures=failures)
+    summary = comparison(results, failures)
+    summary["plant"] = plant
+    summary["total_wall_time_s"] = time.perf_counter() - start
+    (out_dir / "comparison.json").write_text(json.dumps(summary, indent=2) + "\n")
+    (out_dir / "comparison.md").write_text(
+        f"# Controller comparison ({plant} plant, Drake {summary['drake_version']})\n\n"
+        "End-effector errors e = p - p_d over the metric window; ratios to the path's "
+        "computed-torque case; peak torque over [0, T].\n\n"
+        + comparison_table(summary)
+        + "".join(f"\nFAILED {name}: {why}\n" for name, why in failures.items())
+    )
+    if figures and results:
+        written = comparison_figures(results, out_dir / "figures")
+        log(f"wrote {len(written)} figure files to {out_dir / 'figures'}")
+    log(f"wrote {out_dir / 'comparison.json'} and {out_dir / 'comparison.md'}")
+    if failures:
+        raise RuntimeError(
+            f"{len(failures)} of {len(scenarios)} cases failed (the others are in "
+            f"{out_dir / 'comparison.json'}): "
+            + "; ".join(f"{name}: {why}" for name, why in failures.items())
+        )
+    summary["results"] = results
+    return summary
