@@ -1,0 +1,96 @@
+"""The summary plot of a sweep."""
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+from .spec import _is_number
+from .table import SweepTable
+
+PLOT_FILE = "summary.png"
+
+
+# ------------------------------------------------------------------------------------- plot
+def _default_x(table: SweepTable) -> str:
+    for path in table.params:
+        values = [v for v in table.column(path) if v is not None]
+        if values and all(_is_number(v) for v in values) and len(set(values)) > 1:
+            return path
+    return table.params[0] if table.params else "base"
+
+
+def plot_sweep(
+    table: SweepTable,
+    path: "str | Path | None" = None,
+    *,
+    x: str | None = None,
+    y: str | None = None,
+    group: str | None = None,
+):
+    """``y`` against ``x``, one line per value of ``group``; the other varied parameters are
+    summarised by the median (line) and their min-max (band). Failed and diverged runs are
+    marked with crosses at the top. Metrics in metres are shown in mm. Returns the Figure
+    (and writes it to ``path`` when given)."""
+    import matplotlib.pyplot as plt
+
+    cfg = table.spec.plot
+    x = x or cfg.x or _default_x(table)
+    y = y or cfg.y
+    group = group or cfg.group or ("base" if len(set(table.column("base"))) > 1 else None)
+    for name in (x, y, group):
+        if name is not None and name not in table.columns:
+            raise ValueError(f"plot: {name!r} is not a column of the results")
+    xs = table.column(x)
+    numeric = all(_is_number(v) for v in xs if v is not None)
+    categories = [] if numeric else list(dict.fromkeys(json.dumps(v) for v in xs))
+
+    def xpos(v):
+        return v if numeric else categories.index(json.dumps(v))
+
+    scale, unit = (1e3, " [mm]") if y.split(".")[0].endswith("_m") else (1.0, "")
+    fig, ax = plt.subplots(figsize=(7.0, 4.5), layout="constrained")
+    groups = list(dict.fromkeys(table.column(group))) if group else [None]
+    positive = True
+    for k, g in enumerate(groups):
+        rows = [r for r in table.rows if group is None or r.get(group) == g]
+        color = f"C{k % 10}"
+        by_x: dict = {}
+        for r in rows:
+            if r["status"] == "ok" and isinstance(r.get(y), int | float):
+                by_x.setdefault(xpos(r[x]), []).append(scale * r[y])
+        if by_x:
+            px = sorted(by_x)
+            med = [float(np.median(by_x[p])) for p in px]
+            lo = [min(by_x[p]) for p in px]
+            hi = [max(by_x[p]) for p in px]
+            positive = positive and min(lo) > 0
+            # markers and dashes differ too, so that lines on top of each other still show
+            ax.plot(px, med, color=color, marker="os^Dv"[k % 5], markersize=7 - k % 3,
+                    linestyle=("-", "--", "-.", ":")[k % 4],
+                    label=str(g) if g is not None else y)
+            if any(len(v) > 1 for v in by_x.values()):
+                ax.fill_between(px, lo, hi, color=color, alpha=0.2, linewidth=0)
+        bad = [xpos(r[x]) for r in rows if r["status"] != "ok"]
+        if bad:
+            ax.plot(bad, [0.97] * len(bad), "x", color=color, markersize=9, mew=2,
+                    transform=ax.get_xaxis_transform(), clip_on=False,
+                    label=f"{g} failed/diverged" if g is not None else "failed/diverged")
+    if positive and ax.has_data():
+        ax.set_yscale("log")
+    ax.margins(y=0.12)  # headroom: the failure marks sit at the top
+    if not numeric:
+        ax.set_xticks(range(len(categories)), categories, rotation=30, ha="right")
+    ax.set_xlabel(x)
+    ax.set_ylabel(y + unit)
+    counts = table.counts()
+    ax.set_title(f"{table.spec.name}: {len(table)} runs, {counts['ok']} ok, "
+                 f"{counts['diverged']} diverged, {counts['failed']} failed", fontsize=10)
+    ax.grid(True, which="both", alpha=0.3)
+    if ax.get_legend_handles_labels()[0]:
+        ax.legend(fontsize=8)
+    if path is not None:
+        Path(path).parent.mkdir(parents=True, exist_ok=True)
+        fig.savefig(path, dpi=120)
+        plt.close(fig)
+    return fig
