@@ -406,9 +406,41 @@ def test_summary_plot_and_progress_line(reference, tmp_path):
     bar = ProgressBar(4, done_before=2, stream=stream, label="small")
     bar.update("ok")
     bar.update("failed")
-    line = stream.getvalue().splitlines()[-1]
-    assert line.startswith("small [############............] 2/4 (+2 done before)")
-    assert "ok 1 diverged 0 failed 1" in line and "ETA" in line
+    lines = stream.getvalue().splitlines()
+    # not a terminal: a line per update, no carriage returns or escapes
+    assert len(lines) == 2 and "\r" not in stream.getvalue() and "\x1b" not in stream.getvalue()
+    assert lines[0].startswith("small:  25%|##5") and " 1/4 [" in lines[0]
+    assert lines[1].startswith("small:  50%|#####") and " 2/4 [" in lines[1]
+    assert lines[1].endswith("ok 1 diverged 0 failed 1, 2 done before]")
+
+    class Terminal(io.StringIO):
+        def isatty(self):
+            return True
+
+    terminal = Terminal()
+    bar = ProgressBar(2, stream=terminal, label="small")
+    bar.update()
+    bar.update("diverged")
+    bar.close()
+    # a terminal: one line redrawn in place (carriage returns), ended by a newline
+    text = terminal.getvalue()
+    assert text.count("\n") == 1 and text.endswith("\n") and text.count("\r") >= 2
+    assert "1/2 [" in text.split("\r")[-1] and "ok 0 diverged 1 failed 0]" in text
+
+
+def test_cli_sweep_reports_progress_on_stderr(tmp_path, capsys):
+    spec = write_spec(tmp_path, "name: two\nbases: [circle_ctc]\n" + SHORT + """\
+grid:
+  - {path: controller.nominal_com_scale, values: [0.8, 1.1]}
+""")
+    assert cli.main(["sweep", str(spec), "--out", str(tmp_path / "out"), "--workers", "1",
+                     "--no-plot"]) == 0
+    captured = capsys.readouterr()
+    progress = captured.err.splitlines()
+    assert [line.split("|")[0] for line in progress] == ["two:   0%", "two:  50%", "two: 100%"]
+    assert " 2/2 [" in progress[-1] and "run" in progress[-1].split(" 2/2 [")[1]  # time, rate
+    assert progress[-1].endswith(", ok 2 diverged 0 failed 0]")
+    assert "%|" not in captured.out  # the progress is on stderr only
 
 
 def test_cli_dry_run_and_bad_spec(small_spec, tmp_path, capsys):

@@ -11,6 +11,7 @@ from collections.abc import Callable, Iterator
 from pathlib import Path
 
 import numpy as np
+from tqdm import tqdm
 
 from .plot import PLOT_FILE, plot_sweep
 from .runs import Run, _scenario, expand
@@ -108,7 +109,9 @@ def _task(r: Run, spec: SweepSpec) -> dict:
 
 # -------------------------------------------------------------------------------- execution
 class ProgressBar:
-    """One stderr line updated in place (a line per run when not a terminal), with ETA."""
+    """The sweep's progress on stderr, drawn by tqdm: a bar updated in place on a terminal; a
+    line per finished run otherwise (a log file gets no carriage returns). Both show the runs
+    done, the ok / diverged / failed counts, the rate and the ETA."""
 
     def __init__(self, total: int, *, done_before: int = 0, stream=None, label: str = "sweep"):
         self.total = total
@@ -118,42 +121,37 @@ class ProgressBar:
         self.counts = dict.fromkeys(STATUSES, 0)
         self.start = time.perf_counter()
         self.tty = bool(getattr(self.stream, "isatty", lambda: False)())
+        self._bar = None  # the terminal's tqdm bar, made on the first update
 
-    @staticmethod
-    def _clock(seconds: float) -> str:
-        seconds = int(round(seconds))
-        h, rest = divmod(seconds, 3600)
-        return f"{h}:{rest // 60:02d}:{rest % 60:02d}" if h else f"{rest // 60}:{rest % 60:02d}"
+    def _postfix(self) -> str:
+        c = self.counts
+        before = f", {self.done_before} done before" if self.done_before else ""
+        return f"ok {c['ok']} diverged {c['diverged']} failed {c['failed']}{before}"
 
     def line(self) -> str:
-        n = sum(self.counts.values())
-        elapsed = time.perf_counter() - self.start
-        frac = n / self.total if self.total else 1.0
-        width = 24
-        filled = int(round(width * frac))
-        eta = "--:--" if n == 0 else self._clock(elapsed / n * (self.total - n))
-        c = self.counts
-        before = f" (+{self.done_before} done before)" if self.done_before else ""
-        return (
-            f"{self.label} [{'#' * filled}{'.' * (width - filled)}] {n}/{self.total}{before} "
-            f"ok {c['ok']} diverged {c['diverged']} failed {c['failed']} | "
-            f"{60 * n / elapsed if elapsed > 0 and n else 0:.1f} runs/min | "
-            f"elapsed {self._clock(elapsed)} ETA {eta}"
+        """The progress as one line (ASCII)."""
+        return tqdm.format_meter(
+            sum(self.counts.values()), self.total, time.perf_counter() - self.start,
+            prefix=self.label, unit="run", postfix=self._postfix(), ascii=True,
         )
 
     def update(self, status: str | None = None) -> None:
         if status is not None:
             self.counts[status] = self.counts.get(status, 0) + 1
-        if self.tty:
-            self.stream.write("\r" + self.line() + "\x1b[K")
-        else:
+        if not self.tty:
             self.stream.write(self.line() + "\n")
-        self.stream.flush()
+            self.stream.flush()
+            return
+        if self._bar is None:  # drawn when made
+            self._bar = tqdm(total=self.total, desc=self.label, unit="run", file=self.stream,
+                             dynamic_ncols=True, mininterval=0.0, postfix=self._postfix())
+        if status is not None:
+            self._bar.set_postfix_str(self._postfix(), refresh=False)
+            self._bar.update(1)
 
     def close(self) -> None:
-        if self.tty:
-            self.stream.write("\n")
-            self.stream.flush()
+        if self._bar is not None:
+            self._bar.close()
 
 
 def _width(executor) -> int:
