@@ -40,7 +40,11 @@ def tracking(cases, widths) -> None:
                 s = load_scenario(name)
                 s.plant.kind = plant
                 s.plant.friction.sign_width_rad_s = eps
-                m = simulate(s).metrics
+                try:
+                    m = simulate(s).metrics
+                except ValueError as error:  # the explicit step's limit (JointFriction)
+                    print(f"  {name:14s} {plant:7s} eps = {eps:<7g} refused: {error}")
+                    continue
                 print(f"  {name:14s} {plant:7s} eps = {eps:<7g} RMS e = "
                       f"({1e3 * m['ee_rms_error_m']['x']:.4f}, "
                       f"{1e3 * m['ee_rms_error_m']['y']:.4f}) mm, "

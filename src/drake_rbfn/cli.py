@@ -35,6 +35,8 @@ def _cmd_demo(args) -> int:
 def _cmd_reproduce(args) -> int:
     from .reproduce import reproduce
 
+    if args.jobs is not None and args.jobs < 1:
+        raise ValueError(f"--jobs {args.jobs}: expected at least 1")
     start = time.perf_counter()
     try:
         summary = reproduce(args.out, plant=args.plant, jobs=args.jobs,
@@ -291,6 +293,13 @@ def main(argv: list[str] | None = None) -> int:
     except ValueError as error:  # bad input: one line, no traceback
         print(f"drake-rbfn: error: {error}", file=sys.stderr)
         return 2
+    except RuntimeError as error:  # a run that blew up: where, not the traceback
+        from .simulate import SimulationDivergedError
+
+        if not isinstance(error, SimulationDivergedError):
+            raise
+        print(f"drake-rbfn: error: {error}", file=sys.stderr)
+        return 1
 
 
 if __name__ == "__main__":

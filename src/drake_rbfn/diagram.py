@@ -26,6 +26,7 @@ from .fivebar import FiveBar
 from .plants import PlantHandles, add_plant, initial_state
 from .scenario import Scenario, validate_scenario
 from .systems.computed_torque_reference import ComputedTorqueReference
+from .systems.joint_friction import check_explicit_step
 from .systems.nominal_dynamics import NominalDynamics
 from .systems.pd_feedback import PdFeedback
 from .systems.rbfn_bank import RbfnBank
@@ -87,6 +88,11 @@ def build_diagram(
     path = make_path(s)
     check_path(true_model.kinematics, path, s.duration_s)
     q0, v0 = initial_state(true_model, s.initial_point_m)
+    if s.plant.kind == "sap":  # the explicit friction step's limit, Ma at the initial point
+        ts = np.linspace(0.0, s.duration_s, 101)  # and at 101 points of the path (IK)
+        points = [s.initial_point_m] + [path.evaluate(t)[0] for t in ts]
+        Ma = [true_model.dynamics.mass_matrix(true_model.inverse_kinematics(p)) for p in points]
+        check_explicit_step(s.plant.time_step_s, s.plant.friction, Ma)
 
     builder = DiagramBuilder()
     plant = add_plant(

@@ -19,6 +19,7 @@ from importlib import resources
 from pathlib import Path
 
 import numpy as np
+import yaml
 from pydrake.common.yaml import yaml_dump_typed, yaml_load_typed
 from pydrake.systems.analysis import SimulatorConfig
 
@@ -138,10 +139,24 @@ def load_named_yaml(schema, name_or_path, folder: Path, what: str, *, text: str 
     source = {"data": text} if text is not None else {"filename": str(path)}
     try:
         loaded = yaml_load_typed(schema=schema, defaults=schema(), **source)
+    except yaml.YAMLError as error:  # a syntax error (pydrake reads the YAML with PyYAML)
+        raise ValueError(f"{path or 'YAML text'}: {_yaml_syntax(error)}") from None
     except (RuntimeError, ValueError, TypeError) as error:
         message = " ".join(str(error).split())
         raise ValueError(f"{path.name}: {message}" if path else message) from None
     return loaded, path
+
+
+def _yaml_syntax(error: yaml.YAMLError) -> str:
+    """A YAML syntax error as one line: where, what, and what it was in."""
+    mark = getattr(error, "problem_mark", None)
+    if mark is None:
+        return "YAML syntax error: " + " ".join(str(error).split())
+    text = f"YAML syntax error at line {mark.line + 1}, column {mark.column + 1}: {error.problem}"
+    context, start = getattr(error, "context", None), getattr(error, "context_mark", None)
+    if context and start is not None:
+        text += f" ({context} from line {start.line + 1}, column {start.column + 1})"
+    return text
 
 
 def scenario_to_yaml(scenario: Scenario) -> str:

@@ -88,6 +88,33 @@ class SimulationAbortedError(RuntimeError):
         return (type(self), (self.reason, self.time_s))
 
 
+class SimulationDivergedError(RuntimeError):
+    """Raised by :func:`run` when the simulation fails mid-run (an exception while advancing,
+    e.g. the kinematics near a singularity, or a non-finite state): where it last was good."""
+
+    def __init__(self, time_s: float, ee_error_m: float, cause: str = ""):
+        message = f"diverged at t = {time_s:.6g} s (end-effector error {ee_error_m:.3g} m)"
+        super().__init__(message + (f"; then {cause}" if cause else ""))
+        self.time_s = time_s  # s, the last logged time with a finite state
+        self.ee_error_m = ee_error_m  # m, |p - p_d| then
+        self.cause = cause
+
+    def __reduce__(self):  # picklable across worker processes
+        return (type(self), (self.time_s, self.ee_error_m, self.cause))
+
+
+def _diverged(handles: DiagramHandles, context, cause: str) -> SimulationDivergedError:
+    """The error for a run that failed mid-simulation, from its last finite logged state."""
+    log = handles.loggers["state"].FindLog(context)
+    t, x = log.sample_times(), log.data().T
+    good = np.flatnonzero(np.all(np.isfinite(x), axis=1))
+    model = handles.true_model
+    t_k, q = (t[good[-1]], x[good[-1], : model.num_positions]) if good.size else (
+        0.0, handles.initial_state[0])
+    error = np.linalg.norm(model.end_effector(q) - handles.path.evaluate(float(t_k))[0])
+    return SimulationDivergedError(float(t_k), float(error), cause)
+
+
 def run(
     handles: DiagramHandles,
     *,
@@ -101,7 +128,9 @@ def run(
     advances in equal chunks (10, or ``ceil(duration / check_period_s)``) and after each one
     calls ``abort_if(root_context) -> str | None`` (a non-empty string stops the run with
     :class:`SimulationAbortedError`) and then ``progress(fraction)``. Chunks that end on plant steps
-    leave the SAP plant's results unchanged (bit for bit, measured).
+    leave the SAP plant's results unchanged (bit for bit, measured). A failure while advancing
+    (an exception, or a non-finite plant state after a chunk) raises
+    :class:`SimulationDivergedError`.
     """
     s = handles.scenario
     simulator = Simulator(handles.diagram)
@@ -110,14 +139,25 @@ def run(
     handles.set_initial_state(context)
     start = time.perf_counter()
     simulator.Initialize()
+    plant_context = handles.plant.plant.GetMyContextFromRoot(context)
+
+    def advance(t_end: float) -> None:
+        try:
+            simulator.AdvanceTo(t_end)
+        except (RuntimeError, ValueError) as error:
+            cause = f"{type(error).__name__}: {' '.join(str(error).split())}"
+            raise _diverged(handles, context, cause) from error
+        if not np.all(np.isfinite(handles.plant.state_port.Eval(plant_context))):
+            raise _diverged(handles, context, "non-finite state")
+
     if progress is None and abort_if is None:
-        simulator.AdvanceTo(s.duration_s)
+        advance(s.duration_s)
     else:
         chunks = 10 if check_period_s is None else max(
             1, math.ceil(s.duration_s / check_period_s - 1e-9)
         )
         for t_next in np.linspace(0, s.duration_s, chunks + 1)[1:]:
-            simulator.AdvanceTo(t_next)
+            advance(t_next)
             reason = abort_if(context) if abort_if is not None else None
             if reason:
                 raise SimulationAbortedError(reason, context.get_time())

@@ -36,10 +36,12 @@ base scenario (every field), its values and the divergence bound, so a re-run of
 there is none; :class:`~concurrent.futures.ProcessPoolExecutor` or a Dask
 ``Client.get_executor()`` otherwise). Each worker builds its own diagram from the scenario as
 YAML text (diagrams and ``SimulatorConfig`` do not pickle). A run that fails - an exception
-while building or simulating (unreachable path, integrator failure, non-positive RBFN
-variance) or a divergence (non-finite state or end-effector error above the bound, checked
-every ``check_period_s`` and stopping that run early) - is a row with its status and error;
-the sweep goes on. Rows are appended to ``results.csv`` and flushed as each run finishes.
+while building (unreachable path, unstable plant step, non-positive RBFN variance) - or
+diverges - a non-finite state or an end-effector error above the bound (checked every
+``check_period_s``, stopping that run early), or an exception while simulating
+(:class:`~drake_rbfn.simulate.SimulationDivergedError`: a singularity, an integrator
+failure) - is a row with its status and error; the sweep goes on. Rows are appended to
+``results.csv`` and flushed as each run finishes.
 
 The package by concern: :mod:`.spec` (the typed spec, loading, field paths), :mod:`.runs`
 (expansion into runs and their ids), :mod:`.table` (``results.csv`` and :class:`SweepTable`),

@@ -74,7 +74,7 @@ def run_one(task: dict) -> dict:
     (any ``Exception``) is an outcome, not an exception. ``task``: run_id, base_yaml,
     settings, name, max_ee_error_m, check_period_s."""
     from ..diagram import build_diagram
-    from ..simulate import SimulationAbortedError, run
+    from ..simulate import SimulationAbortedError, SimulationDivergedError, run
 
     start = time.perf_counter()
     out = {"run_id": task["run_id"], "status": "ok", "error": "", "traceback": "",
@@ -87,7 +87,7 @@ def run_one(task: dict) -> dict:
         result = run(handles, abort_if=check, check_period_s=task["check_period_s"])
         out["metrics"] = result.metrics
         out["t_reached_s"] = _tidy(float(result.t[-1]))
-    except SimulationAbortedError as error:
+    except (SimulationAbortedError, SimulationDivergedError) as error:
         out.update(status="diverged", error=str(error), t_reached_s=_tidy(error.time_s))
     except Exception as error:  # the run's failure is data: record it, go on
         out.update(status="failed", error=_one_line(error), t_reached_s=_tidy(reached[0]),

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 
 import numpy as np
@@ -29,7 +30,9 @@ class JointFriction(LeafSystem):
     ``h (Fc / eps) / lambda_min(Ma) < 2`` (monotone below 1). With Fc = 0.3 N m,
     lambda_min(Ma) ~ 0.02 kg m^2 and h = 1 ms this needs eps > 7.5e-3 rad/s; see
     :func:`coulomb_width_for_step`. The viscous part (Fv h / lambda_min ~ 0.11) is far from
-    that limit, so it is applied explicitly as well.
+    that limit, so it is applied explicitly as well. Together, at rest:
+    ``h (Fc / eps + Fv) / lambda_min(Ma) < 2`` (:func:`explicit_step_limit_s`), which
+    ``build_diagram`` checks for the discrete plant (:func:`check_explicit_step`).
     """
 
     def __init__(
@@ -83,3 +86,43 @@ def coulomb_width_for_step(
     eps for which ``h Fc / (eps lambda) = gain`` (``gain < 2`` is stable, ``<= 1`` monotone).
     """
     return coulomb_Nm * time_step_s / (gain * min_inertia_kgm2)
+
+
+def explicit_step_limit_s(
+    *, coulomb_Nm: float, viscous_Nms: float, sign_width_rad_s: float, min_inertia_kgm2: float
+) -> float:
+    """Largest plant step (s) for which the explicit friction update is stable at rest.
+
+    Linearised at v = 0 the friction is ``(Fc / eps + Fv) v``, and an explicit step ``h`` of
+    ``Ma vdot = -f`` maps ``v`` to ``(I - h (Fc / eps + Fv) Ma^-1) v``: stable iff
+    ``h (Fc / eps + Fv) / lambda_min(Ma) < 2``. Returns ``2 lambda_min / (Fc / eps + Fv)``
+    (``inf`` without friction).
+    """
+    slope = coulomb_Nm / sign_width_rad_s + viscous_Nms  # N m s/rad
+    return math.inf if slope == 0 else 2.0 * min_inertia_kgm2 / slope
+
+
+def check_explicit_step(time_step_s: float, friction, mass_matrices) -> None:
+    """``ValueError`` (one line) when the plant step ``time_step_s`` is at or above
+    :func:`explicit_step_limit_s` for ``friction`` (its ``coulomb_Nm``, ``viscous_Nms``,
+    ``sign_width_rad_s``) with ``lambda_min`` the smallest eigenvalue of ``mass_matrices``
+    (the active joints' Ma, kg m^2, at the configurations the run goes through)."""
+    lam = min(float(np.linalg.eigvalsh(0.5 * (M + M.T))[0]) for M in mass_matrices)
+    fc, fv, eps = friction.coulomb_Nm, friction.viscous_Nms, friction.sign_width_rad_s
+    limit = explicit_step_limit_s(
+        coulomb_Nm=fc, viscous_Nms=fv, sign_width_rad_s=eps, min_inertia_kgm2=lam
+    )
+    if time_step_s < limit:
+        return
+    fix = f"use plant.time_step_s < {limit:.3g} s"
+    if fv * time_step_s / lam < 2.0 and fc > 0:  # a width at which this step is stable
+        width = fc / (2 * lam / time_step_s - fv)
+        fix += f" or plant.friction.sign_width_rad_s > {width:.3g} rad/s"
+    else:
+        fix += " (the viscous part alone is over the limit: no sign_width_rad_s helps)"
+    raise ValueError(
+        f"plant.time_step_s = {time_step_s:g} s: the explicit friction step is unstable above "
+        f"{limit:.3g} s (h (Fc/eps + Fv)/lambda_min(Ma) = "
+        f"{time_step_s * (fc / eps + fv) / lam:.3g} >= 2 with Fc = {fc:g} N m, "
+        f"eps = {eps:g} rad/s, Fv = {fv:g} N m s/rad, lambda_min(Ma) = {lam:.3g} kg m^2): {fix}"
+    )

@@ -1,0 +1,207 @@
+"""Input handling of the command line and the library: YAML syntax errors, a plant step above
+the explicit friction step's limit, runs that blow up mid-simulation, worker counts < 1."""
+
+import math
+import pickle
+import re
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from drake_rbfn import FiveBar, cli, load_scenario, load_sweep_spec, simulate
+from drake_rbfn.demo import CIRCLE_START, run_pd_demo
+from drake_rbfn.diagram import build_diagram
+from drake_rbfn.plants import DisturbanceConfig, FrictionConfig
+from drake_rbfn.simulate import SimulationDivergedError
+from drake_rbfn.sweep import sweep
+from drake_rbfn.systems.joint_friction import check_explicit_step, explicit_step_limit_s
+
+
+def _write(tmp_path, text, name="case.yaml"):
+    path = tmp_path / name
+    path.write_text(text)
+    return path
+
+
+# ------------------------------------------------------------------------ YAML syntax errors
+@pytest.mark.parametrize(
+    "text, line, column, problem",
+    [
+        # an unclosed flow mapping: found on line 3, where the next key starts
+        ("duration_s: 1.0\nplant: {time_step_s: 0.001\ncontroller:\n  kind: ctc\n", 3, 11,
+         "expected ',' or '}', but got ':' (while parsing a flow mapping from line 2, column 8)"),
+        ("duration_s: 1.0\n  plant: x\n", 2, 8, "mapping values are not allowed here"),
+        ("duration_s: \"abc\n", 2, 1, "found unexpected end of stream"),
+    ],
+)
+def test_yaml_syntax_error_names_file_line_and_column(tmp_path, text, line, column, problem):
+    path = _write(tmp_path, text)
+    expected = f"{path}: YAML syntax error at line {line}, column {column}: {problem}"
+    with pytest.raises(ValueError) as info:
+        load_scenario(path)
+    assert str(info.value).startswith(expected) and "\n" not in str(info.value)
+    with pytest.raises(ValueError) as info:  # a sweep spec goes through the same loader
+        load_sweep_spec(path)
+    assert str(info.value).startswith(expected)
+
+
+def test_cli_yaml_syntax_error_is_one_line_exit_2(tmp_path):
+    path = _write(tmp_path, "duration_s: 1.0\n  plant: x\n")
+    for command in (["simulate", str(path), "--out", str(tmp_path)],
+                    ["sweep", str(path), "--out", str(tmp_path / "sweep")]):
+        proc = subprocess.run([sys.executable, "-m", "drake_rbfn.cli", *command],
+                              capture_output=True, text=True, timeout=120)
+        assert proc.returncode == 2, proc.stderr
+        assert proc.stderr.splitlines() == [
+            f"drake-rbfn: error: {path}: YAML syntax error at line 2, column 8: "
+            "mapping values are not allowed here"]
+
+
+# ------------------------------------------------------------- the explicit friction step
+def test_explicit_step_limit_is_the_linearised_bound():
+    # h (Fc / eps + Fv) / lambda = 2 at the limit: 2 * 0.02 / (0.3 / 0.02 + 2.2)
+    limit = explicit_step_limit_s(coulomb_Nm=0.3, viscous_Nms=2.2, sign_width_rad_s=0.02,
+                                  min_inertia_kgm2=0.02)
+    assert limit == pytest.approx(0.04 / 17.2, rel=1e-12)
+    assert explicit_step_limit_s(coulomb_Nm=0.0, viscous_Nms=0.0, sign_width_rad_s=0.02,
+                                 min_inertia_kgm2=0.02) == math.inf
+
+
+def test_the_limit_separates_settling_from_chatter_on_the_sap_plant():
+    """At rest under a load below Coulomb friction, the SAP plant at 0.9 and 1.1 times the
+    limit for Ma at its rest point. Linearised, a step multiplies the velocity's deviation by
+    1 - 2 h / limit: -0.8 (decays; over the ~145 steps after 0.3 s, 0.8^145 ~ 1e-14 of the
+    ~6e-4 rad/s transient; measured 2e-13 rad/s) and -1.2 (grows until tanh saturates: a
+    velocity flipping sign every step; measured jumps of 2e-2 rad/s)."""
+    bar = FiveBar.paper()
+    lam = np.linalg.eigvalsh(bar.dynamics.mass_matrix(bar.inverse_kinematics(CIRCLE_START)))[0]
+    friction = FrictionConfig()
+    limit = explicit_step_limit_s(
+        coulomb_Nm=friction.coulomb_Nm, viscous_Nms=friction.viscous_Nms,
+        sign_width_rad_s=friction.sign_width_rad_s, min_inertia_kgm2=lam)
+    load = DisturbanceConfig(magnitude_Nm=[0.01, -0.01], start_time_s=0.0)
+    jumps, flips = {}, {}
+    for factor in (0.9, 1.1):
+        r = run_pd_demo(plant="sap", time_step_s=factor * limit, duration_s=0.5,
+                        zero_torque=True, friction=friction, disturbance=load, bar=bar)
+        v = r.v[:, r.active_index][r.t > 0.3]
+        jumps[factor] = np.abs(np.diff(v, axis=0)).max()
+        flips[factor] = np.mean(np.sign(v[1:]) != np.sign(v[:-1]))
+    assert jumps[0.9] < 1e-9 and flips[0.9] == 0
+    assert jumps[1.1] > 1e-3 and flips[1.1] > 0.5
+
+
+def test_check_names_the_step_the_limit_and_the_fix():
+    Ma = [np.diag([0.02, 0.05]), np.array([[0.03, 0.01], [0.01, 0.03]])]  # lambda_min 0.02
+    friction = FrictionConfig()  # Fc 0.3 N m, Fv 2.2 N m s/rad, eps 0.02 rad/s: limit 2.33 ms
+    check_explicit_step(2.3e-3, friction, Ma)  # below: no error
+    with pytest.raises(ValueError) as info:
+        check_explicit_step(5e-3, friction, Ma)
+    message = str(info.value)
+    assert message.startswith("plant.time_step_s = 0.005 s: the explicit friction step is "
+                              "unstable above 0.00233 s (h (Fc/eps + Fv)/lambda_min(Ma) = 4.3 >= 2")
+    # the width offered makes 5 ms stable: eps = Fc / (2 lambda / h - Fv) = 0.3 / 5.8
+    width = float(re.search(r"sign_width_rad_s > ([0-9.e-]+) rad/s$", message).group(1))
+    assert width == pytest.approx(0.3 / 5.8, rel=1e-3)  # printed to 3 digits
+    assert explicit_step_limit_s(coulomb_Nm=0.3, viscous_Nms=2.2, sign_width_rad_s=0.3 / 5.8,
+                                 min_inertia_kgm2=0.02) == pytest.approx(5e-3, rel=1e-12)
+    with pytest.raises(ValueError, match="the viscous part alone is over the limit"):
+        check_explicit_step(0.5, friction, Ma)  # h Fv / lambda = 55: no width helps
+
+
+def test_build_diagram_refuses_a_step_over_the_limit_before_running(tmp_path):
+    scenario = load_scenario(_write(tmp_path, "plant: {time_step_s: 0.5}\n"))
+    with pytest.raises(ValueError, match=r"plant.time_step_s = 0.5 s: the explicit friction step"
+                                         r" is unstable above 0.00179 s .* lambda_min\(Ma\) = "
+                                         r"0.0154 kg m\^2"):
+        build_diagram(scenario)
+    scenario.plant.kind = "reduced"  # continuous: its time step is not used
+    build_diagram(scenario)
+    # the default circle at 1 ms is within the limit (h (Fc/eps + Fv)/lambda_min = 1.12)
+    build_diagram(load_scenario("circle_full"))
+
+
+def test_cli_step_over_the_limit_is_one_line_exit_2(tmp_path, capsys):
+    path = _write(tmp_path, "plant: {time_step_s: 0.5}\n")
+    assert cli.main(["simulate", str(path), "--out", str(tmp_path)]) == 2
+    err = capsys.readouterr().err.splitlines()
+    assert len(err) == 1 and "use plant.time_step_s < 0.00179 s" in err[0]
+
+
+# ------------------------------------------------------------------- a run that blows up
+def _blow_up():
+    """circle_full with +-300 N m from 0.1 s: the arm is thrown near a serial singularity
+    (the kinematics raise at ~0.15 s); 0.6 s."""
+    s = load_scenario("circle_full")
+    s.duration_s, s.metric_window_start_s = 0.6, 0.0
+    s.plant.disturbance.magnitude_Nm = [300.0, -300.0]
+    s.plant.disturbance.start_time_s = 0.1
+    return s
+
+
+def test_a_run_that_blows_up_reports_where_it_diverged():
+    s = _blow_up()
+    with pytest.raises(SimulationDivergedError) as info:
+        simulate(s)
+    error = info.value
+    assert isinstance(error, RuntimeError)
+    assert re.fullmatch(r"diverged at t = 0\.15 s \(end-effector error 0\.0689 m\); then "
+                        r"ValueError: active angles .* singularity .*", str(error))
+    assert 0.1 < error.time_s < 0.6 and "singularity" in error.cause
+    # the time and the error are the last logged state's (the step that reaches 0.15 s is the
+    # one the kinematics fail on): the same run to 0.149 s, its error extrapolated one log
+    # period (1 ms). The error grows by ~0.47 mm per ms there and its growth changes by
+    # ~0.02 mm per ms; 0.1 mm tells a sample off (or the path at another time) from the right one.
+    assert error.time_s == pytest.approx(0.15, abs=1e-12)
+    s.duration_s = 0.149
+    good = simulate(s)
+    e = np.linalg.norm(good.p - good.p_d, axis=1)
+    assert good.t[-1] == pytest.approx(0.149, abs=1e-12)
+    assert abs(error.ee_error_m - (2 * e[-1] - e[-2])) < 1e-4
+    again = pickle.loads(pickle.dumps(error))  # from worker processes
+    assert str(again) == str(error) and again.time_s == error.time_s
+
+
+def test_a_sweep_records_the_blow_up_as_diverged(tmp_path):
+    spec = load_sweep_spec(_write(tmp_path, """\
+bases: [circle_full]
+fixed:
+  - {path: duration_s, value: 0.6}
+  - {path: metric_window_start_s, value: 0.3}
+  - {path: plant.disturbance.start_time_s, value: 0.1}
+grid:
+  - {path: plant.disturbance.magnitude_Nm, values: [[300.0, -300.0]]}
+""", "spec.yaml"))
+    (row,) = sweep(spec).rows  # checked every 0.1 s: at 0.1 s fine, blown up before 0.2 s
+    assert row["status"] == "diverged" and row["t_reached_s"] == 0.15
+    assert row["error"].startswith("diverged at t = 0.15 s (end-effector error 0.0689 m); then")
+
+
+def test_cli_blow_up_is_one_line_exit_1(tmp_path, capsys):
+    path = _write(tmp_path, """\
+duration_s: 0.6
+metric_window_start_s: 0.0
+plant: {disturbance: {magnitude_Nm: [300.0, -300.0], start_time_s: 0.1}}
+""")
+    assert cli.main(["simulate", str(path), "--out", str(tmp_path)]) == 1
+    err = capsys.readouterr().err.splitlines()
+    assert len(err) == 1 and err[0].startswith("drake-rbfn: error: diverged at t = 0.15 s")
+
+
+# --------------------------------------------------------------------------- worker counts
+@pytest.mark.parametrize(
+    "command, expected",
+    [
+        (["reproduce", "--jobs", "0"], "--jobs 0: expected at least 1"),
+        (["reproduce", "--jobs", "-2"], "--jobs -2: expected at least 1"),
+        (["sweep", "mismatch", "--workers", "0"], "--workers 0: expected at least 1"),
+    ],
+)
+def test_worker_counts_below_one_are_refused(command, expected, tmp_path, capsys):
+    out = tmp_path / "out"
+    assert cli.main([*command, "--out", str(out)]) == 2
+    assert capsys.readouterr().err.splitlines() == [f"drake-rbfn: error: {expected}"]
+    assert not out.exists()  # nothing ran
+
