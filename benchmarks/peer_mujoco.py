@@ -651,10 +651,11 @@ def compare(names, *, integrator: str, project: str, summary: dict | None) -> di
         elif summary is not None and name in summary.get("cases", {}):
             case = summary["cases"][name]
             entry["project"] = {
-                k: case[k] for k in ("ee_rms_error_m", "ee_max_error_m",
-                                     "max_loop_closure_error_m")
+                "ee_rms_error_m": case["ee_rms_error_m"],
+                "ee_max_error_m": case.get("ee_max_error_m"),
+                "max_loop_closure_error_m": case.get("max_loop_closure_error_m", math.nan),
+                "wall_s": case.get("wall_time_s", math.nan),
             }
-            entry["project"]["wall_s"] = case["wall_time_s"]
         if "project" in entry:
             p, m = entry["project"]["ee_rms_error_m"], entry["mujoco"]["ee_rms_error_m"]
             entry["rms_relative_difference"] = {k: _relative(m[k], p[k]) for k in ("x", "y")}
