@@ -601,6 +601,7 @@ def simulate_mujoco(
         "t": t, "p": p, "p_d": p_d, "q_a": q_a, "q_d": q_d, "tau": tau_log,
         "closure_m": closure, "metrics": metrics, "loop_wall_s": loop, "setup_wall_s": setup,
         "integrator": integrator,
+        "rbfn_final": None if ctc else (W, C, S),
     }
 
 
@@ -620,8 +621,14 @@ def _relative(a: float, b: float) -> float:
     return (a - b) / b if b else math.nan
 
 
-def compare(names, *, integrator: str, project: str, summary: dict | None) -> dict:
-    """Both simulators on each case; prints one line a case, returns the numbers."""
+def compare(
+    names, *, integrator: str, project: str, summary: dict | None, project_plant: str = "sap"
+) -> dict:
+    """Both simulators on each case; prints a few lines a case, returns the numbers.
+
+    ``project``: "run" (``drake_rbfn.simulate`` on ``project_plant``) or "summary" (read from
+    ``summary``, a reproduce summary.json, when it has the case).
+    """
     urdf = read_urdf()
     out = {}
     for name in names:
@@ -640,11 +647,14 @@ def compare(names, *, integrator: str, project: str, summary: dict | None) -> di
         }
         ref = None
         if project == "run":
-            ref = project_case(s)
+            s_project = load_scenario(name)
+            s_project.plant.kind = project_plant
+            ref = project_case(s_project)
             entry["project"] = {
                 "ee_rms_error_m": ref["metrics"]["ee_rms_error_m"],
                 "ee_max_error_m": ref["metrics"]["ee_max_error_m"],
                 "max_loop_closure_error_m": ref["metrics"]["max_loop_closure_error_m"],
+                "plant": project_plant,
                 "wall_s": ref["wall_s"],
                 "simulate_call_s": ref["call_s"],
             }
@@ -674,7 +684,8 @@ def _print_row(name: str, e: dict) -> None:
     if "project" in e:
         p = {k: 1e3 * v for k, v in e["project"]["ee_rms_error_m"].items()}
         d = e["rms_relative_difference"]
-        line += (f"\n{'':15s} project RMS x {p['x']:.4f} y {p['y']:.4f} mm, "
+        label = f"project ({e['project'].get('plant', 'summary')})"
+        line += (f"\n{'':15s} {label} RMS x {p['x']:.4f} y {p['y']:.4f} mm, "
                  f"closure {e['project']['max_loop_closure_error_m']:.1e} m, "
                  f"simulate {e['project']['wall_s']:.2f} s"
                  + (f" (call {e['project']['simulate_call_s']:.2f} s)"
@@ -723,6 +734,8 @@ def main(argv=None) -> int:
     parser.add_argument("--summary", type=Path, default=None,
                         help="read the project's numbers from a reproduce summary.json "
                              "instead of running drake_rbfn.simulate")
+    parser.add_argument("--project-plant", choices=("sap", "reduced"), default="sap",
+                        help="the project's plant to run for the comparison (default sap)")
     parser.add_argument("--no-project", action="store_true",
                         help="MuJoCo only (no project numbers unless --summary)")
     parser.add_argument("--processes", action="store_true",
@@ -739,11 +752,13 @@ def main(argv=None) -> int:
     print(f"MuJoCo {mujoco.__version__}, integrator {args.integrator}; MJCF against the closed "
           f"form (true and nominal model): Ma, Ca v agree to {worst:.1e} (relative)", flush=True)
     start = time.perf_counter()
-    cases = compare(names, integrator=args.integrator, project=project, summary=summary)
+    cases = compare(names, integrator=args.integrator, project=project, summary=summary,
+                    project_plant=args.project_plant)
     result = {
         "machine": {"platform": platform.platform(), "python": platform.python_version(),
                     "cpus": os.cpu_count(), "mujoco": mujoco.__version__},
         "integrator": args.integrator,
+        "project_plant": args.project_plant if project == "run" else None,
         "model_check": checks,
         "cases": cases,
         "compare_wall_s": time.perf_counter() - start,
