@@ -33,24 +33,30 @@ What is modelled
   (``plant.disturbance``), both entering as ``Ma qdd + Ca qd + f + d = tau``. The Coulomb part
   and the disturbance are applied explicitly through ``qfrc_applied``, evaluated at the start of
   each step (as the project's discrete plant applies them). The viscous part is MuJoCo's joint
-  ``damping`` on a1, a2, which the ``implicitfast`` integrator treats implicitly (the project
-  applies it explicitly: one of the two differences in how the plants integrate friction).
-* Integrator: ``implicitfast`` at the scenario's plant step (1 ms), by default. It is a
-  first-order, semi-implicit step like the project's SAP plant (one dynamics evaluation per
-  step, so it is the cheap choice), it is implicit in the joint damping, and it handles the
-  stiff constraint reaction well; ``--integrator RK4`` is the accuracy check (four evaluations
-  per step, the torque held over the step).
+  ``damping`` on a1, a2: evaluated at every RK4 stage, implicit under ``implicitfast`` (the
+  project applies it explicitly, from the state at the start of each step).
+* Integrator: RK4 at the scenario's plant step (1 ms), by default, with the torque, the
+  Coulomb friction and the disturbance held over the step (zero-order hold, as the project's
+  discrete plant samples its inputs); the viscous damping is evaluated at every stage. MuJoCo
+  stabilises the connect at the acceleration level (reference acceleration from ``solref``),
+  and RK4 integrates that to fourth order: the loop stays closed to ~3e-9 m on the circle
+  (the project's SAP plant: 3e-7 m) for about twice the cost of a first-order step.
+  ``--integrator implicitfast`` is the cheap alternative (one dynamics evaluation per step,
+  semi-implicit like SAP, implicit in the damping): the same RMS errors to ~0.05 %, but the
+  closure error reaches 1.4e-5 m in the start transient (the torque jump of the first steps)
+  and ~1e-6 m afterwards, and a stiffer constraint (time constant below two steps) makes it
+  unstable.
 * Constraint: ``solref = (2 h, 1)`` (time constant at MuJoCo's lower limit of two steps,
-  critical damping) and ``solimp = (0.9999, 0.9999, ...)``: impedance ~1 makes the connect
-  nearly hard (the constraint-space regularisation is (1 - d) / d ~ 1e-4 of the inertia), and
-  the Newton solver runs to tolerance 1e-12. The loop-closure error (the distance between the
-  two tips, from MuJoCo's configuration) is reported per case.
-* Controllers, in NumPy-free Python arithmetic, once per 1 ms step from the state at the start
-  of the step (zero-order hold, as the project's discrete plant samples its actuation input):
-  the computed-torque law (eq 57) ``tau = Ma^(qdd_d + Kv Edot + Kp E) + Ca^ qd`` and the
-  proposed controller (eq 16) ``tau = Ma^ qdd_r + Ca^ qd_r + W^T R(x) - K r`` with its
-  RBFN laws (eq 30-32), the state (W, c, sigma) advanced by explicit Euler at the step (the
-  project integrates it with the simulator's error-controlled RK3 between plant steps).
+  critical damping) and ``solimp = (0.9999, 0.9999, ...)`` (impedance ~1: a nearly hard
+  constraint; 0.99999 or 0.999999 change nothing measurable, the drift of the integration
+  dominates), the Newton solver to tolerance 1e-12. The loop-closure error (the distance
+  between the two tips, from MuJoCo's kinematics of every sample) is reported per case.
+* Controllers, in Python once per step from the state at the start of the step: plain floats
+  for the model terms, NumPy for the RBFN bank. The computed-torque law (eq 57)
+  ``tau = Ma^(qdd_d + Kv Edot + Kp E) + Ca^ qd`` and the proposed controller (eq 16)
+  ``tau = Ma^ qdd_r + Ca^ qd_r + W^T R(x) - K r`` with its RBFN laws (eq 30-32), the state
+  (W, c, sigma) advanced by explicit Euler at the step (the project integrates it with the
+  simulator's error-controlled RK3 between plant steps).
 * The nominal model ``Ma^, Ca^`` (``Ga^ = 0``): the paper's closed form (eq 51-55, absolute
   angles, Christoffel Coriolis of the open chain, ``Psi = [I; J]``), with the URDF's numbers and
   every COM distance x ``controller.nominal_com_scale`` (0.9): :class:`ClosedFormFiveBar`. It uses
@@ -64,9 +70,11 @@ kinematics ``joint_motion_batch``, tabulated once ahead on the 1 ms grid: the re
 simulation) and the metric definition (``tracking_metrics``). The initial state is the elbows-out
 assembly of the scenario's start point from the same inverse kinematics, at rest.
 
-What limits agreement: see ``docs/peer_mujoco.md`` (the soft constraint, the explicit Euler of
-the RBFN state against RK3, and the implicit against explicit viscous friction; all are
-first-order effects of the 1 ms step).
+Agreement (``docs/peer_mujoco.md`` has one run): the RMS errors agree with the project's SAP
+plant to 0.13 % or better over the six cases. The difference is the first-order error of the
+SAP plant's 1 ms step: RK4 here agrees with the project's continuous reduced plant to 0.016 %,
+and ``implicitfast`` (first order, like SAP) with the SAP plant to 0.034 %. The soft constraint
+(3e-9 m) and the explicit Euler of the RBFN state do not show in the errors.
 """
 
 from __future__ import annotations
