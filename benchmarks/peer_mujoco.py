@@ -62,7 +62,7 @@ What is modelled
   every COM distance x ``controller.nominal_com_scale`` (0.9): :class:`ClosedFormFiveBar`. It uses
   the measured passive angles of the MuJoCo state. At start-up :func:`check_model` compares it,
   for both the true and the nominal inertias, with MuJoCo's own mass matrix and bias forces
-  projected by Psi (agreement to ~1e-15).
+  projected by Psi: Ma, Ca(v) v and, by polarisation of the bias, Ca(v) w (agreement ~1e-15).
 
 What is shared with the project (on purpose, so only the simulation differs): the scenario
 numbers (``load_scenario``), the desired joint motion (``make_path`` and the exact inverse
@@ -433,44 +433,57 @@ def _full_mass_matrix(model, data) -> np.ndarray:
     return M
 
 
-def check_model(urdf: Urdf, q_a, v_a, com_scale: float = 1.0) -> dict:
+def check_model(urdf: Urdf, q_a, v_a, com_scale: float = 1.0, w_a=(-0.4, 1.1)) -> dict:
     """Compare the closed form with MuJoCo's own dynamics of the MJCF at one closed state.
 
     With MuJoCo's coordinates ``q_mj = [a1, p1 - a1, a2, p2 - a2]`` (the URDF's relative elbow
-    angles), ``Psi_mj = d q_mj / d q_a`` and ``Psidot_mj v`` (passive rows ``Jdot v``), the
-    closed form must give ``Ma = Psi_mj^T M_mj Psi_mj`` and
-    ``Ca v = Psi_mj^T (qfrc_bias + M_mj Psidot_mj v)``, and MuJoCo's gravity torque must vanish.
-    Returns the largest relative differences, the gravity torque (N m) and the tip distance (m).
+    angles), ``Psi_mj = d q_mj / d q_a`` and ``Psidot_mj(u) u`` (passive rows ``Jdot(u) u``),
+    MuJoCo's quadratic velocity term of the closed chain is
+    ``B(u) = Psi_mj^T (qfrc_bias(Psi_mj u) + M_mj Psidot_mj(u) u)``. The closed form must give
+    ``Ma = Psi_mj^T M_mj Psi_mj``, ``Ca(v) v = B(v)`` and, since the Christoffel form is
+    symmetric bilinear, ``Ca(v) w = (B(v + w) - B(v - w)) / 4`` (the product the sliding
+    controller uses, w = qd_r); MuJoCo's gravity torque must vanish. Returns the largest
+    relative differences, the gravity torque (N m) and the tip distance (m).
     """
     closed = ClosedFormFiveBar.from_urdf(urdf, com_scale)
     kin = FiveBarKinematics(closed.geometry())
     q_a = np.asarray(q_a, dtype=float)
     v_a = np.asarray(v_a, dtype=float)
+    w_a = np.asarray(w_a, dtype=float)
     _, theta_p = kin.forward_kinematics_full(q_a)
     model = mujoco.MjModel.from_xml_string(fivebar_mjcf(urdf, com_scale=com_scale))
     data = mujoco.MjData(model)
     idx = {n: model.jnt_dofadr[model.joint(n).id] for n in ACTIVE + PASSIVE}
-    J, jdot_v = closed.passive_motion(q_a, theta_p, v_a)
+    J, _ = closed.passive_motion(q_a, theta_p, v_a)
     psi = np.zeros((model.nv, 2))
     psi[idx["a1"]], psi[idx["a2"]] = (1.0, 0.0), (0.0, 1.0)
     psi[idx["p1"]], psi[idx["p2"]] = J[0] - (1.0, 0.0), J[1] - (0.0, 1.0)
-    acc = np.zeros(model.nv)
-    acc[[idx["p1"], idx["p2"]]] = jdot_v
     data.qpos[[idx["a1"], idx["a2"]]] = q_a
     data.qpos[[idx["p1"], idx["p2"]]] = theta_p - q_a
-    data.qvel[:] = psi @ v_a
-    mujoco.mj_forward(model, data)
-    M = _full_mass_matrix(model, data)
+
+    def bias(u):
+        """B(u), and MuJoCo's mass matrix and tip positions at this configuration."""
+        acc = np.zeros(model.nv)
+        acc[[idx["p1"], idx["p2"]]] = closed.passive_motion(q_a, theta_p, u)[1]
+        data.qvel[:] = psi @ u
+        mujoco.mj_forward(model, data)
+        M = _full_mass_matrix(model, data)
+        return psi.T @ (data.qfrc_bias + M @ acc), M, data.site_xpos.copy()
+
+    Cv_mj, M, tips = bias(v_a)
+    Cw_mj = (bias(v_a + w_a)[0] - bias(v_a - w_a)[0]) / 4.0
+    gravity, _, _ = bias(np.zeros(2))
     Ma, Ca = closed.matrices(q_a, theta_p, v_a)
     Ma_mj = psi.T @ M @ psi
-    Cv_mj = psi.T @ (data.qfrc_bias + M @ acc)
-    tips = data.site_xpos.copy()
-    data.qvel[:] = 0.0
-    mujoco.mj_forward(model, data)
+
+    def rel(a, b):
+        return float(np.abs(a - b).max() / np.abs(b).max())
+
     return {
-        "Ma_rel_diff": float(np.abs(Ma_mj - Ma).max() / np.abs(Ma).max()),
-        "Ca_v_rel_diff": float(np.abs(Cv_mj - Ca @ v_a).max() / np.abs(Ca @ v_a).max()),
-        "gravity_torque_Nm": float(np.abs(data.qfrc_bias).max()),
+        "Ma_rel_diff": rel(Ma_mj, Ma),
+        "Ca_v_rel_diff": rel(Cv_mj, Ca @ v_a),
+        "Ca_w_rel_diff": rel(Cw_mj, Ca @ w_a),
+        "gravity_torque_Nm": float(np.abs(gravity).max()),
         "tip_distance_m": float(np.linalg.norm(tips[0] - tips[1])),
     }
 
@@ -756,9 +769,11 @@ def main(argv=None) -> int:
     urdf = read_urdf()
     checks = {f"com_scale_{cs}": check_model(urdf, (1.9, 0.9), (0.7, -1.3), cs)
               for cs in (1.0, 0.9)}
-    worst = max(max(c["Ma_rel_diff"], c["Ca_v_rel_diff"]) for c in checks.values())
+    worst = max(max(c["Ma_rel_diff"], c["Ca_v_rel_diff"], c["Ca_w_rel_diff"])
+                for c in checks.values())
     print(f"MuJoCo {mujoco.__version__}, integrator {args.integrator}; MJCF against the closed "
-          f"form (true and nominal model): Ma, Ca v agree to {worst:.1e} (relative)", flush=True)
+          f"form (true and nominal model): Ma, Ca v, Ca w agree to {worst:.1e} (relative)",
+          flush=True)
     start = time.perf_counter()
     cases = compare(names, integrator=args.integrator, project=project, summary=summary,
                     project_plant=args.project_plant)

@@ -53,12 +53,13 @@ def peer():
 @pytest.mark.parametrize("com_scale", [1.0, 0.9])
 def test_mjcf_is_the_closed_form_mechanism(peer, com_scale):
     """MuJoCo's mass matrix and bias of the MJCF, projected by Psi, are the closed form's
-    Ma and Ca v (to rounding), and gravity does no work on the joints."""
+    Ma, Ca v and Ca w (to rounding), and gravity does no work on the joints."""
     urdf = peer.read_urdf()
     for q_a, v_a in (((1.9, 0.9), (0.7, -1.3)), ((2.4, 0.5), (-2.0, 0.4))):
         check = peer.check_model(urdf, q_a, v_a, com_scale)
         assert check["Ma_rel_diff"] < 1e-12
         assert check["Ca_v_rel_diff"] < 1e-12
+        assert check["Ca_w_rel_diff"] < 1e-12
         assert check["gravity_torque_Nm"] < 1e-12
         assert check["tip_distance_m"] < 1e-12
 
