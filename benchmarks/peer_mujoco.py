@@ -8,6 +8,8 @@ Run (MuJoCo is in the ``bench`` extra: ``pip install -e .[bench]`` or ``pip inst
                                                           # read from a reproduce run instead
     python benchmarks/peer_mujoco.py --processes          # also: whole processes, circle_full
     python benchmarks/peer_mujoco.py --json out.json      # write the numbers
+    python benchmarks/peer_mujoco.py --project-plant reduced   # against the continuous plant
+    python benchmarks/peer_mujoco.py --integrator implicitfast # MuJoCo's first-order step
 
 For each case it prints the end-effector RMS errors over [0.5 s, T] (x, y) of this simulation
 beside the project's (``drake_rbfn.simulate`` of the same scenario, in this process, unless
