@@ -196,6 +196,7 @@ plant: {disturbance: {magnitude_Nm: [300.0, -300.0], start_time_s: 0.1}}
     [
         (["reproduce", "--jobs", "0"], "--jobs 0: expected at least 1"),
         (["reproduce", "--jobs", "-2"], "--jobs -2: expected at least 1"),
+        (["compare", "--jobs", "0"], "--jobs 0: expected at least 1"),
         (["sweep", "mismatch", "--workers", "0"], "--workers 0: expected at least 1"),
     ],
 )

@@ -35,8 +35,7 @@ def _cmd_demo(args) -> int:
 def _cmd_reproduce(args) -> int:
     from .reproduce import reproduce
 
-    if args.jobs is not None and args.jobs < 1:
-        raise ValueError(f"--jobs {args.jobs}: expected at least 1")
+    _check_jobs(args.jobs)
     start = time.perf_counter()
     try:
         summary = reproduce(args.out, plant=args.plant, jobs=args.jobs,
@@ -50,8 +49,15 @@ def _cmd_reproduce(args) -> int:
     return 0
 
 
+def _check_jobs(jobs: int | None) -> None:
+    if jobs is not None and jobs < 1:
+        raise ValueError(f"--jobs {jobs}: expected at least 1")
+
+
 def _cmd_compare(args) -> int:
     from .compare import compare
+
+    _check_jobs(args.jobs)
 
     start = time.perf_counter()
     try:
