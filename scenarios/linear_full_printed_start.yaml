@@ -4,7 +4,7 @@ trajectory:
   start_m: [0.04, 0.2]        # m
   end_m: [0.088, 0.136]       # m
   travel_time_s: 8.0          # s, quintic time scaling
-initial_point_m: [0.039, 0.251]  # m, as printed in the paper (see SCENARIO.md)
+initial_point_m: [0.039, 0.251]  # m, as printed in the paper (see docs/scenario.md#linear-path)
 duration_s: 8.0
 controller:
   kind: rbfn_full

@@ -1,7 +1,8 @@
 """Independent test oracle: the paper's closed-form five-bar model (Le & Kang 2014, eq 51-56).
 
-Everything here is written from SCENARIO.md alone (parameters hard-coded, not read from the
-URDF) and uses the paper's ABSOLUTE angles ``theta_O = [a1, a2, p1, p2]``:
+Everything here is written from docs/scenario.md alone (sections geometry-and-frame,
+inertial-parameters, dynamics, working-mode; parameters hard-coded, not read from the URDF)
+and uses the paper's ABSOLUTE angles ``theta_O = [a1, a2, p1, p2]``:
 
 * open-chain inertia (eq 51-53), per chain i with alpha_i = m_i1 r_i1^2 + Iz_i1 + m_i2 l_i1^2,
   beta_i = m_i2 l_i1 r_i2, delta_i = m_i2 r_i2^2 + Iz_i2:
@@ -12,7 +13,8 @@ URDF) and uses the paper's ABSOLUTE angles ``theta_O = [a1, a2, p1, p2]``:
 * ``Jdot = -(dH/dp)^-1 (d/dt(dH/da) + d/dt(dH/dp) J)``, differentiated by hand along the motion;
 * ``Ma = Psi^T M_O Psi``, ``Ca = Psi^T M_O Psidot + Psi^T C_O Psi`` with ``Psidot = [0; Jdot]``.
 
-The inverse kinematics is the elbows-out formula of SCENARIO.md, written out again here.
+The inverse kinematics is the elbows-out formula of docs/scenario.md#working-mode, written out
+again here.
 """
 
 from __future__ import annotations
@@ -22,7 +24,7 @@ from math import acos, atan2, cos, hypot, sin
 
 import numpy as np
 
-# ---- SCENARIO.md, "Geometry / frame" (SI units) --------------------------------------------
+# ---- docs/scenario.md#geometry-and-frame and #inertial-parameters (SI units) --------------
 L0 = 0.132
 L11 = L21 = 0.102
 L12 = L22 = 0.18

@@ -9,7 +9,7 @@ import pytest
 
 from drake_rbfn import FiveBar
 
-CIRCLE_CENTRE = np.array([0.066, 0.16])  # m, centre of the paper's circle (SCENARIO.md)
+CIRCLE_CENTRE = np.array([0.066, 0.16])  # m, centre of the paper's circle (docs/scenario.md#circle)
 CIRCLE_RADIUS = 0.05  # m
 SAMPLE_RADIUS = 0.06  # m, a disc slightly larger than the circle
 MAX_SPEED = 3.0  # rad/s, random active velocities in [-MAX_SPEED, MAX_SPEED]

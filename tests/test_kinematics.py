@@ -155,7 +155,7 @@ def test_margin_in_unit_interval_and_above_threshold(bar, workspace_states):
 
 
 def _chain2_elbows_out(E):
-    """Active and absolute passive angle of chain 2 reaching E (SCENARIO.md formula)."""
+    """Active and absolute passive angle of chain 2 reaching E (docs/scenario.md#working-mode)."""
     d_vec = np.asarray(E) - np.array([cf.L0, 0.0])
     d = np.hypot(*d_vec)
     gamma = np.arccos((cf.L21**2 + d * d - cf.L22**2) / (2.0 * cf.L21 * d))

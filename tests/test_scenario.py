@@ -1,4 +1,5 @@
-"""Scenarios: the paper's files load with SCENARIO.md's numbers; bad input gives one-line errors."""
+"""Scenarios: the paper's files load with the numbers of docs/scenario.md#the-six-cases; bad input
+gives one-line errors."""
 
 import math
 import subprocess

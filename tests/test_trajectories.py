@@ -11,7 +11,7 @@ import pytest
 from drake_rbfn import FiveBar
 from drake_rbfn.trajectories import CirclePath, LinearPath, check_path, joint_reference
 
-# The paper's two paths (SCENARIO.md).
+# The paper's two paths (docs/scenario.md#trajectories).
 LINEAR = LinearPath(start=(0.04, 0.2), end=(0.088, 0.136), duration_s=8.0)
 LINEAR_T = 8.0  # s
 CIRCLE = CirclePath(center=(0.066, 0.16), radius_m=0.05, angular_rate_rad_s=math.pi)

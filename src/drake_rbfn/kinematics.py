@@ -1,6 +1,7 @@
 """Closed-form kinematics of the five-bar parallel manipulator (Le & Kang 2014, Fig. 5).
 
-Conventions (see ``models/fivebar.urdf`` and SCENARIO.md):
+Conventions (see ``models/fivebar.urdf``, docs/scenario.md#geometry-and-frame and
+docs/scenario.md#working-mode):
 
 * Base joints A1 = (0, 0) and A2 = (l0, 0); all angles absolute, from +x, counter-clockwise.
 * ``q_a = (theta_a1, theta_a2)``: angles of the proximal links (the actuated joints).

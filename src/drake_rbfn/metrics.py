@@ -1,4 +1,4 @@
-"""Tracking-error metrics of a run (SCENARIO.md, "Metrics")."""
+"""Tracking-error metrics of a run (docs/scenario.md#metrics)."""
 
 from __future__ import annotations
 

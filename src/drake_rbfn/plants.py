@@ -36,10 +36,11 @@ class FrictionConfig:
 
     coulomb_Nm: float = 0.3  # Fc, N m
     viscous_Nms: float = 2.2  # Fv, N m s/rad
-    # tanh width, rad/s. SCENARIO.md allows eps <= 1e-3; an explicit 1 ms step of the
-    # discrete plant is stable only for eps > ~7.5e-3 (see JointFriction), so the default is
-    # 0.02 rad/s, where the stick-regime update decays monotonically. Velocities on the paper's
-    # paths are O(1) rad/s, so the width matters only at velocity reversals.
+    # tanh width, rad/s. The paper's sign function wants eps <= 1e-3 (docs/scenario.md#friction);
+    # an explicit 1 ms step of the discrete plant is stable only for eps > ~7.5e-3 (see
+    # JointFriction), so the default is 0.02 rad/s, where the stick-regime update decays
+    # monotonically. Velocities on the paper's paths are O(1) rad/s, so the width matters only
+    # at velocity reversals.
     sign_width_rad_s: float = 0.02
 
 

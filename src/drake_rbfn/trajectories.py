@@ -1,6 +1,6 @@
 """Task-space paths of the end-effector with exact analytic derivatives, and their joint reference.
 
-The paper's two desired paths (Le & Kang 2014, section 5; SCENARIO.md):
+The paper's two desired paths (Le & Kang 2014, section 5; docs/scenario.md#trajectories):
 
 * :class:`LinearPath`: a straight segment with the quintic time scaling
   ``s(u) = 10 u^3 - 15 u^4 + 6 u^5``, ``u = clip(t / T, 0, 1)`` (rest to rest, held outside

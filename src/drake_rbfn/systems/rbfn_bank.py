@@ -20,7 +20,8 @@ class RbfnConfig:
     The learning rates are per joint (the paper's diagonal Gamma_1i, Gamma_2i, Gamma_3i with one
     value per network). Their unit is 1/rad: ``Gamma |r|`` is a rate (1/s); the weight law puts
     r (rad/s) where the torque error (N m) stood, so its units are the paper's, not consistent.
-    The defaults are the paper's circle, fully tuned case (SCENARIO.md).
+    The defaults are the paper's circle, fully tuned case
+    (docs/scenario.md#adaptation-laws-and-learning-rates).
     """
 
     num_units: int = 25  # L, hidden units per network (must match the grid or initial_centres)
