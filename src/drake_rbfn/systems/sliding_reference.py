@@ -34,7 +34,7 @@ class SlidingReference(LinearMap):
         q_d, v_d, vdot_d (Na): rad, rad/s, rad/s^2, the desired joint motion.
         e (Na): rad, ``e = q - q_d``.
         edot (Na): rad/s, ``edot = v - v_d``.
-        r (Na): rad/s, the sliding variable ``r = edot + Lambda e`` (eq 14).
+        r (Na): rad/s, the sliding variable ``r = edot + Lambda e`` (eq 15).
         v_ref (Na): rad/s, reference velocity ``v_d - Lambda e`` (so ``r = v - v_ref``).
         vdot_ref (Na): rad/s^2, reference acceleration ``vdot_d - Lambda edot``.
 
