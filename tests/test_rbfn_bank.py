@@ -21,7 +21,6 @@ def make_config(**kw) -> RbfnConfig:
         learning_rate_weights=[0.05, 0.009],
         learning_rate_centres=[0.05, 0.02],
         learning_rate_sigmas=[0.01, 0.0005],
-        tune_centres_and_sigmas=True,
     )
     args.update(kw)
     return RbfnConfig(**args)
@@ -195,8 +194,8 @@ def hand_laws(W, c, sigma, e, edot, r, g1, g2, g3, tune):
 @pytest.mark.parametrize("e, edot", [(a, b) for a in ERROR_GRID for b in ERROR_GRID])
 @pytest.mark.parametrize("r", R_GRID)
 def test_derivatives_match_laws(tune, e, edot, r, rng):
-    config = make_config(tune_centres_and_sigmas=tune)
-    bank = RbfnBank(config, NA)
+    config = make_config()
+    bank = RbfnBank(config, NA, tune_centres_and_sigmas=tune)
     context = bank.CreateDefaultContext()
     W, c, sigma = random_state(bank, rng)
     context.SetContinuousState(bank.pack(W, c, sigma))
@@ -230,7 +229,7 @@ def test_derivatives_match_laws(tune, e, edot, r, rng):
 def test_weight_law_drives_output_against_r():
     # With c, sigma fixed, d(y_i)/dt = R_i . dW_i = -G1 r |R|^2 - G1 |r| y_i: at y = 0 the
     # output moves against r (sign convention of r in eq 14-15).
-    bank = RbfnBank(make_config(initial_weight=0.0, tune_centres_and_sigmas=False), NA)
+    bank = RbfnBank(make_config(initial_weight=0.0), NA, tune_centres_and_sigmas=False)
     context = bank.CreateDefaultContext()
     fix_inputs(bank, context, e=[0.0, 0.5], edot=[0.0, 0.0], r=[0.3, -0.4])
     dW, _, _ = bank.unpack(bank.EvalTimeDerivatives(context).CopyToVector())
@@ -293,13 +292,18 @@ def test_defaults_are_valid_and_load_from_yaml():
 num_units: 2
 initial_centres: [[0.0, 0.1], [-0.2, 0.3]]
 learning_rate_weights: [0.01, 0.009]
-tune_centres_and_sigmas: false
+law: gradient
+inputs: [{signal: v_d, scale: 2.0}, {signal: a_d, scale: 20.0}]
 """,
     )
     config.validate(2)
     assert config.initial_centres == [[0.0, 0.1], [-0.2, 0.3]]
-    assert config.learning_rate_weights == [0.01, 0.009] and not config.tune_centres_and_sigmas
+    assert config.learning_rate_weights == [0.01, 0.009] and config.law == "gradient"
+    assert [(i.signal, i.scale) for i in config.inputs] == [("v_d", 2.0), ("a_d", 20.0)]
     assert config.initial_sigma == 0.141  # untouched fields keep their defaults
+    default = RbfnConfig()
+    assert default.law == "paper" and not default.bias_unit
+    assert [(i.signal, i.scale) for i in default.inputs] == [("e", 1.0), ("edot", 1.0)]
 
 
 # --- a short simulation -----------------------------------------------------------------------
@@ -325,10 +329,8 @@ FIXED_RK3 = SimulatorConfig(
 def test_weights_only_simulation_matches_closed_form():
     # x and c are fixed, so R is constant and dW = -G1 (R r + |r| W) is linear:
     # W(t) = W_inf + (W0 - W_inf) exp(-G1 |r| t), W_inf = -R r / |r|.
-    config = make_config(
-        learning_rate_weights=G1, initial_weight=0.1, tune_centres_and_sigmas=False
-    )
-    bank = RbfnBank(config, NA)
+    config = make_config(learning_rate_weights=G1, initial_weight=0.1)
+    bank = RbfnBank(config, NA, tune_centres_and_sigmas=False)
     T = 1.0
     W, c, sigma = simulate(
         bank,

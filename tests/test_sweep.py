@@ -171,7 +171,7 @@ def test_bad_specs_are_one_line_errors_naming_the_field(tmp_path, grid, message)
 def test_field_types_reach_into_the_simulator_config():
     assert field_type("simulator.integration_scheme") is str
     assert field_type("simulator.accuracy") is float
-    assert field_type("controller.rbfn.tune_centres_and_sigmas") is bool
+    assert field_type("controller.rbfn.bias_unit") is bool
     with pytest.raises(ValueError, match="cannot be swept"):
         field_type("controller.rbfn.initial_centres")
 

@@ -12,6 +12,7 @@ from .fivebar import FiveBar
 from .metrics import rms
 from .simulate import SimulationResult
 from .systems.joint_friction import JointFriction
+from .systems.rbfn_bank import activations, network_inputs
 
 
 def uncertainty_torque(
@@ -68,11 +69,21 @@ def rbfn_diagnostics(
     W, c, sigma = result.rbfn_arrays()
     # activations along the run (parameter-log rate), to see which units the errors reach
     index = np.searchsorted(result.t, result.rbfn_t).clip(max=result.t.size - 1)
-    x = np.stack([e[index], edot[index]], axis=-1)  # (M, Na, 2)
-    d2 = np.sum((x[:, :, None, :] - c) ** 2, axis=-1)
-    R = np.exp(-d2 / (2 * sigma**2))  # (M, Na, L)
-    centre_unit = np.argmin(np.linalg.norm(c[0], axis=-1), axis=-1)  # unit nearest (0, 0)
-    integral_abs_r = np.trapezoid(np.abs(r), result.t, axis=0)
+    signals = {"e": e[index], "edot": edot[index], "q": result.q_a[index],
+               "v": result.v_a[index], "q_d": result.q_d[index], "v_d": result.v_d[index]}
+    if "a_d" in config.signals():  # not logged: the path's exact joint acceleration
+        from .diagram import make_path
+
+        path = make_path(s)
+        signals["a_d"] = np.array([true_model.kinematics.joint_motion(*path.evaluate(tk))[2]
+                                   for tk in result.t[index]])
+    x = network_inputs(config, signals)  # (M, Na, d)
+    R = activations(x, c, sigma)  # (M, Na, L)
+    centre_unit = np.argmin(np.linalg.norm(c[0], axis=-1), axis=-1)  # unit nearest the origin
+    abs_r = np.abs(r)
+    # trapezoidal rule, written out
+    integral_abs_r = (np.diff(result.t)[:, None] * (abs_r[1:] + abs_r[:-1]) / 2.0).sum(axis=0)
+    paper = config.law == "paper"
     g2 = np.asarray(config.learning_rate_centres) if s.controller.kind == "rbfn_full" else 0 * lam
     g3 = np.asarray(config.learning_rate_sigmas) if s.controller.kind == "rbfn_full" else 0 * lam
     delta = uncertainty_torque(result, true_model, nominal_model)
@@ -84,7 +95,8 @@ def rbfn_diagnostics(
         "pd_torque_Nm": _stats(result.tau_parts["tau_pd"][window]),
         "weights_range": [float(W.min()), float(W.max())],
         "weights_final_minus_initial_max_abs": float(np.abs(W[-1] - W[0]).max()),
-        # Leakage bound: |W_i| <= max(|W_i(0)|, max |R_i|) per unit, so |y_i| <= sum_j |R_ij|.
+        # Leakage equilibrium of law (30) for a frozen input: W_i = -sign(r_i) R_i, so
+        # |y_i| = |W_i^T R_i| <= sum_j R_ij^2 (the largest along the run).
         "leakage_equilibrium_output_bound_Nm": float((R**2).sum(axis=-1).max()),
         "max_abs_e_rad": np.abs(e[window]).max(axis=0).tolist(),
         "max_abs_edot_rad_s": np.abs(edot[window]).max(axis=0).tolist(),
@@ -99,8 +111,9 @@ def rbfn_diagnostics(
             for i in range(R.shape[1])
         ],
         "integral_abs_r_rad": integral_abs_r.tolist(),
-        "predicted_centre_factor": np.exp(-g2 * integral_abs_r).tolist(),
-        "predicted_sigma_factor": np.exp(-g3 * integral_abs_r).tolist(),
+        # laws (31)-(32): c(t) = c0 exp(-G2 int |r|), the same for sigma (paper law only)
+        "predicted_centre_factor": np.exp(-g2 * integral_abs_r).tolist() if paper else None,
+        "predicted_sigma_factor": np.exp(-g3 * integral_abs_r).tolist() if paper else None,
         "measured_sigma_factor": (sigma[-1].min(axis=-1) / sigma[0].min(axis=-1)).tolist(),
         "measured_centre_factor": [
             float(np.linalg.norm(c[-1, i]) / np.linalg.norm(c[0, i])) for i in range(c.shape[1])

@@ -10,12 +10,13 @@
     torque --> plant.actuation;  JointFriction + StepDisturbance --> plant.applied_generalized_force
 
 The computed-torque controller uses only NominalDynamics (with v_ref = v); the proposed
-controllers add the RBFN bank and the PD term (eq 16). Loggers sample at the plant rate.
+controllers add the RBFN bank and the PD term (eq 16); the bank's inputs are those its
+``rbfn.inputs`` use (the paper's e, edot; also q, v, q_d, v_d or a_d = vdot_d), plus r.
+Loggers sample at the plant rate.
 """
 
 from __future__ import annotations
 
-import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
@@ -133,13 +134,14 @@ def build_diagram(
 
     torque_parts = {"tau_nominal": nominal.GetOutputPort("tau")}
     if c.kind != "ctc":
-        rbfn_config = dataclasses.replace(
-            c.rbfn, tune_centres_and_sigmas=(c.kind == "rbfn_full")
-        )
-        bank = add("rbfn_bank", RbfnBank(rbfn_config, na))
+        bank = add("rbfn_bank", RbfnBank(c.rbfn, na, c.kind == "rbfn_full"))
         pd = add("pd_feedback", PdFeedback(K=c.K))
-        for name in ("e", "edot", "r"):
-            builder.Connect(reference.GetOutputPort(name), bank.GetInputPort(name))
+        signals = {name: reference.GetOutputPort(name) for name in ("e", "edot", "r")}
+        signals.update(q=q_port, v=v_port, a_d=source.GetOutputPort("vdot_d"))
+        signals.update({name: source.GetOutputPort(name) for name in ("q_d", "v_d")})
+        for name, port in signals.items():  # the bank has ports for the signals it uses only
+            if bank.HasInputPort(name):
+                builder.Connect(port, bank.GetInputPort(name))
         builder.Connect(reference.GetOutputPort("r"), pd.GetInputPort("r"))
         torque_parts["tau_rbfn"] = bank.GetOutputPort("y")
         torque_parts["tau_pd"] = pd.GetOutputPort("tau")

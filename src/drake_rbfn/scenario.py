@@ -208,7 +208,20 @@ def validate_scenario(s: Scenario) -> None:
         if len(getattr(c, name)) != 2:
             raise ValueError(f"controller.{name} = {getattr(c, name)!r}: expected 2 values")
     if c.kind != "ctc":
-        c.rbfn.validate(2)
+        try:
+            c.rbfn.validate(2)
+        except ValueError as error:
+            raise ValueError(f"controller.rbfn: {error}") from None
+    if c.kind == "rbfn_weights":
+        # the kind decides what adapts: a centre or width setting would be silently unused
+        for name in ("learning_rate_centres", "learning_rate_sigmas", "leakage_centres",
+                     "leakage_sigmas"):
+            value = getattr(c.rbfn, name)
+            if np.any(np.asarray(value, dtype=float) != 0):
+                raise ValueError(
+                    f"controller.rbfn.{name} = {value!r} but controller.kind = 'rbfn_weights' "
+                    "fixes the centres and widths: set it to 0 or kind to 'rbfn_full'"
+                )
     p = s.plant
     _positive(p.time_step_s, "plant.time_step_s")
     _positive(p.com_scale, "plant.com_scale")

@@ -12,6 +12,7 @@ from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
 from .diagram import DiagramHandles, build_diagram
 from .metrics import tracking_metrics
 from .scenario import Scenario, scenario_from_yaml, scenario_to_yaml
+from .systems.rbfn_bank import unpack
 
 
 @dataclass
@@ -48,19 +49,18 @@ class SimulationResult:
         self.__dict__.update(state)
 
     def rbfn_arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(W, c, sigma) over the parameter samples: (M, Na, L), (M, Na, L, 2), (M, Na, L).
+        """(W, c, sigma) over the parameter samples: (M, Na, L'), (M, Na, L, d), (M, Na, L).
 
-        The RbfnBank state layout is [W (Na x L), c (Na x L x 2), sigma (Na x L)], row-major.
+        The RbfnBank state layout (:func:`drake_rbfn.systems.rbfn_bank.unpack`); L' = L, plus
+        one with the bias unit (last column).
         """
         if self.rbfn_parameters is None:
             raise ValueError(f"{self.scenario.name}: the controller has no RBFN bank")
-        x = self.rbfn_parameters
-        na = self.q_a.shape[1]
-        L = x.shape[1] // (4 * na)
-        W = x[:, : na * L].reshape(-1, na, L)
-        c = x[:, na * L : 3 * na * L].reshape(-1, na, L, 2)
-        sigma = x[:, 3 * na * L :].reshape(-1, na, L)
-        return W, c, sigma
+        config = self.scenario.controller.rbfn
+        return unpack(
+            self.rbfn_parameters, self.q_a.shape[1], config.num_units, config.input_dim,
+            config.bias_unit,
+        )
 
 
 def _aligned(log, t_ref: np.ndarray) -> np.ndarray:

@@ -1,68 +1,237 @@
-"""RbfnBank: one adaptive Gaussian RBF network per active joint, tuned online (paper eq 18-32)."""
+"""RbfnBank: one adaptive Gaussian RBF network per active joint, tuned online.
 
+Two adaptation laws:
+
+* ``paper``: the laws (30)-(32) of Le & Kang (2014) as printed (the default; reproduces the
+  paper's cases bit for bit).
+* ``gradient``: the Lyapunov-derived full-tuning laws (Lewis, Yesildirek & Liu, IEEE TNN 1996;
+  Ge, Hang, Lee & Zhang 2002), derived below for this project's sign convention.
+
+Derivation of the ``gradient`` law
+----------------------------------
+Convention (paper eq 14-17, :class:`~drake_rbfn.systems.sliding_reference.SlidingReference`):
+``e = q - q_d``, ``r = edot + Lambda e = v - v_ref``, ``v_ref = v_d - Lambda e``, and the
+torque ``tau = Ma^ vdot_ref + Ca^ v_ref + y - K r``. The true active-joint dynamics are
+``Ma vdot + Ca v + f + d = tau`` (friction f and disturbance d resist the motion; the
+disturbance block applies ``-d``). Subtracting ``Ma vdot_ref + Ca v_ref`` from both sides,
+
+    Ma rdot = -Ca r - K r + (y - Delta),
+    Delta = (Ma - Ma^) vdot_ref + (Ca - Ca^) v_ref + f + d            (the paper's eq 10),
+
+so the networks must learn ``y -> Delta``: for a constant disturbance d, ``y -> d``, the
+torque that cancels it. Joint by joint (one network each; below for one joint, scalar r),
+let ``Delta = W*^T R(x; c*, sigma*) + eps`` with ideal parameters W*, c*, sigma* and a bounded
+approximation error eps. Expanding the Gaussians about the current centres and widths
+(Taylor, first order; ``~`` is estimate minus ideal),
+
+    y - Delta = W^T R - W*^T R* - eps
+              = W~^T (R - R'_c c - R'_s sigma) + W^T (R'_c c~ + R'_s sigma~) + d_u,
+
+where ``(R'_c c)_j = dR_j/dc_j . c_j``, ``(R'_s sigma)_j = dR_j/dsigma_j sigma_j`` (unit j's
+activation depends on its own centre and width only) and the residual
+``d_u = W~^T (R'_c c* + R'_s sigma*) + O(|c~|^2 + |sigma~|^2) - eps`` is bounded on the
+bounded parameter set. With the Lyapunov function
+
+    V = 1/2 r Ma r + 1/2 W~^T W~ / G_W + 1/2 sum_j (|c~_j|^2 / G_c + sigma~_j^2 / G_s),
+
+and ``Ma_dot - 2 Ca`` skew (a scalar joint: Ca's share cancels), the derivative is
+
+    V_dot = -K r^2 + r d_u + W~^T (r Psi + W_dot / G_W)
+            + sum_j c~_j . (r w_j dR_j/dc_j + c_dot_j / G_c)
+            + sum_j sigma~_j (r w_j dR_j/dsigma_j + sigma_dot_j / G_s),
+    Psi = R - R'_c c - R'_s sigma   (the Taylor-corrected regressor).
+
+The laws cancel the bracketed cross terms and add an e-modification leakage (Narendra and
+Annaswamy) with small constants kappa, towards 0 for W and towards the initial values for c
+and sigma:
+
+    W_dot       = -G_W [ Psi r + kappa_W |r| W ],
+    c_dot_j     = -G_c [ w_j r dR_j/dc_j + kappa_c |r| (c_j - c_j(0)) ],
+    sigma_dot_j = -G_s [ w_j r dR_j/dsigma_j + kappa_s |r| (sigma_j - sigma_j(0)) ],
+
+the signs of the printed laws. What remains is
+``V_dot = -K r^2 + r d_u - |r| (kappa_W W~^T W + kappa_c sum c~ . (c - c0) + ...)``; each
+leakage product is bounded below by (|estimate error|^2 - |ideal - anchor|^2) / 2, so V_dot < 0
+outside a compact set: r and the parameters are uniformly ultimately bounded, and the
+leakage keeps the parameters from drifting where r carries no information (the role of
+``kappa``: too large and the equilibrium output shrinks, ``|y| <= |Psi|^2 / kappa_W`` for a
+frozen input, the bound that limits the paper's law, whose kappa is 1). Without the Taylor
+correction (``Psi = R``) the W-equation is the paper's (30) with decoupled leakage; the
+paper's (31)-(32) keep only the leakage terms (no gradient), so they can only shrink c and
+sigma.
+
+Projection (either law, when a bound is finite): ``sigma_min <= sigma <= sigma_max``,
+``|c_jk| <= centre_bound`` (each normalised coordinate) and ``||W_i|| <= weight_bound``. In a
+boundary layer of relative width ``projection_layer`` inside each bound, the component of the
+update that points outward is scaled by ``1 - s^2 (3 - 2 s)`` (s from 0 at the layer's inner
+edge to 1 at the bound and beyond), so it vanishes on the bound: the set is invariant and the
+update is continuous (Lipschitz), which the error-controlled integrator needs. Removing an
+outward component of the update can only lower V when the ideal parameters lie inside the
+layer's inner edge (convex sets, scalar gains), so the derivation above still holds.
+
+Robust term (optional): ``y_i = W_i^T R_i - k_s sat(r_i / phi)`` adds
+``-k_s r sat(r / phi) <= 0`` to V_dot.
+
+Network inputs
+--------------
+Each network sees ``x_i = [s_1i / scale_1, ..., s_di / scale_d]``, the configured signals of its
+own joint i (errors ``e``, ``edot``; measured ``q``, ``v``; desired ``q_d``, ``v_d``, ``a_d``),
+normalised so that the Gaussians (centres on a lattice in x, widths of the order of its
+spacing) sit where the signals are. The paper's input is ``[e, edot]`` with scale 1.
+"""
+
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
 from pydrake.systems.framework import BasicVector, LeafSystem
 
-INPUT_DIM = 2  # each network's input x_i = [e_i, edot_i]
+SIGNALS = ("e", "edot", "q", "v", "q_d", "v_d", "a_d")  # the signals a network can see
+SIGNAL_UNITS = {
+    "e": "rad", "edot": "rad/s", "q": "rad", "v": "rad/s", "q_d": "rad", "v_d": "rad/s",
+    "a_d": "rad/s^2",
+}
+LAWS = ("paper", "gradient")
+MAX_UNITS = 400  # Gaussian units per joint: bounds the state (4 Na L for d = 2) and the cost
+
+
+@dataclass
+class RbfnInput:
+    """One input dimension of every network: joint i's ``signal`` divided by ``scale``."""
+
+    signal: str = "e"  # one of SIGNALS, joint i's own signal
+    scale: float = 1.0  # the signal's unit (rad, rad/s or rad/s^2): x = signal / scale
+    grid: list[float] = field(
+        default_factory=list
+    )  # lattice values along this (normalised) input; empty: RbfnConfig.centre_grid
+
+
+def _default_inputs() -> list[RbfnInput]:
+    return [RbfnInput(signal="e", scale=1.0), RbfnInput(signal="edot", scale=1.0)]
 
 
 @dataclass
 class RbfnConfig:
-    """The RBFN bank's structure, initial parameters and learning rates (one network a joint).
+    """The RBFN bank's structure, initial parameters, adaptation law and learning rates.
 
-    The initial centres are the Cartesian square of ``centre_grid`` in the (e, edot) plane,
-    row-major with e varying slowest: unit ``j = a * G + b`` (G = len(centre_grid)) starts at
-    ``(centre_grid[a], centre_grid[b])``. ``initial_centres``, when not empty, replaces the grid.
-    The same initial centres, variance and weight are used for every joint.
+    Each network's input is ``x = [signal / scale for each entry of inputs]`` (d = len(inputs)
+    dimensions, dimensionless). The initial centres are the lattice of the per-input grids
+    (``RbfnInput.grid``, or ``centre_grid`` for each input), row-major with the first input
+    varying slowest: for the paper's two inputs, unit ``j = a * G + b`` starts at
+    ``(centre_grid[a], centre_grid[b])``. ``initial_centres``, when not empty, replaces the
+    lattice. The same initial centres, width and weight are used for every joint. With
+    ``bias_unit`` each network has one more weight, on a constant activation 1 (last column
+    of W; no centre or width).
 
-    The learning rates are per joint (the paper's diagonal Gamma_1i, Gamma_2i, Gamma_3i with one
-    value per network). Their unit is 1/rad: ``Gamma |r|`` is a rate (1/s); the weight law puts
+    What adapts (weights only, or also centres and widths) is the controller's choice
+    (``controller.kind``), passed to :class:`RbfnBank` as ``tune_centres_and_sigmas``.
+
+    The learning rates are per joint (the paper's diagonal Gamma_1i, Gamma_2i, Gamma_3i). With
+    the paper's law their unit is 1/rad: ``Gamma |r|`` is a rate (1/s); the weight law puts
     r (rad/s) where the torque error (N m) stood, so its units are the paper's, not consistent.
-    The defaults are the paper's circle, fully tuned case (SCENARIO.md).
+    The leakage constants ``leakage_*`` (kappa, gradient law only) are dimensionless factors of
+    the e-modification. The defaults are the paper's circle, fully tuned case (SCENARIO.md).
     """
 
-    num_units: int = 25  # L, hidden units per network (must match the grid or initial_centres)
+    num_units: int = 25  # L, Gaussian units per network (must match the lattice or centres)
+    inputs: list[RbfnInput] = field(
+        default_factory=_default_inputs
+    )  # the network input, one entry per dimension (the paper's: e and edot, scale 1)
     centre_grid: list[float] = field(
         default_factory=lambda: [-1.0, -0.5, 0.0, 0.5, 1.0]
-    )  # rad along e, rad/s along edot: initial centres are this grid squared (see above)
+    )  # normalised input units: the lattice along every input without its own grid
     initial_centres: list[list[float]] = field(
         default_factory=list
-    )  # [rad, rad/s] per unit (L x 2), overrides centre_grid when not empty
-    initial_sigma: float = 0.141  # s_ij at t = 0, in the input's units (rad ~ rad/s, as printed)
+    )  # normalised input units, per unit (L x d); overrides the lattice when not empty
+    initial_sigma: float = 0.141  # s_ij at t = 0, normalised input units
     initial_weight: float = 0.1  # N m, every entry of W_i at t = 0
+    bias_unit: bool = False  # one more weight per network, on a constant activation 1
+    law: str = "paper"  # "paper" (eq 30-32 as printed) or "gradient" (see the module)
     learning_rate_weights: list[float] = field(
         default_factory=lambda: [0.005, 0.005]
-    )  # 1/rad, Gamma_1 per joint (eq 30)
+    )  # Gamma_1 (G_W) per joint (eq 30)
     learning_rate_centres: list[float] = field(
         default_factory=lambda: [0.02, 0.02]
-    )  # 1/rad, Gamma_2 per joint (eq 31)
+    )  # Gamma_2 (G_c) per joint (eq 31)
     learning_rate_sigmas: list[float] = field(
         default_factory=lambda: [0.0005, 0.0005]
-    )  # 1/rad, Gamma_3 per joint (eq 32)
-    tune_centres_and_sigmas: bool = True  # False: the paper's "weights only" variant
+    )  # Gamma_3 (G_s) per joint (eq 32)
+    leakage_weights: float = 0.0  # kappa_W (gradient law), -, towards W = 0
+    leakage_centres: float = 0.0  # kappa_c (gradient law), -, towards c(0)
+    leakage_sigmas: float = 0.0  # kappa_s (gradient law), -, towards sigma(0)
+    sigma_min: float = 0.0  # normalised input units, projection bound (0: none)
+    sigma_max: float = math.inf  # normalised input units, projection bound (inf: none)
+    centre_bound: float = math.inf  # normalised input units, |c_jk| <= this (inf: none)
+    weight_bound: float = math.inf  # N m, ||W_i|| <= this (inf: none)
+    projection_layer: float = 0.1  # -, boundary layer width relative to each bound, in (0, 1)
+    robust_gain: float = 0.0  # N m, k_s of the term -k_s sat(r / phi) added to y (0: none)
+    robust_width: float = 0.01  # rad/s, phi
+
+    @property
+    def input_dim(self) -> int:
+        """d, the dimension of each network's input."""
+        return len(self.inputs)
+
+    @property
+    def num_weights(self) -> int:
+        """Weights per network: L, plus one with the bias unit."""
+        return int(self.num_units) + int(bool(self.bias_unit))
+
+    def signals(self) -> list[str]:
+        """The distinct signals the inputs use, in order of first use (the bank's ports)."""
+        return list(dict.fromkeys(entry.signal for entry in self.inputs))
+
+    def lattice_sizes(self) -> list[int]:
+        """Grid points along each input (the lattice has their product of units)."""
+        return [len(entry.grid) if len(entry.grid) > 0 else len(self.centre_grid)
+                for entry in self.inputs]
 
     def initial_centres_array(self) -> np.ndarray:
-        """The initial centres, shape (L, 2): ``initial_centres`` or the grid squared."""
+        """The initial centres, shape (L, d): ``initial_centres`` or the lattice."""
+        d = self.input_dim
         if len(self.initial_centres) > 0:
-            return np.asarray(self.initial_centres, dtype=float).reshape(-1, INPUT_DIM)
-        grid = np.asarray(self.centre_grid, dtype=float)
-        e, edot = np.meshgrid(grid, grid, indexing="ij")  # e varies slowest in ravel order
-        return np.stack([e.ravel(), edot.ravel()], axis=-1)
+            return np.asarray(self.initial_centres, dtype=float).reshape(-1, d)
+        grids = [np.asarray(entry.grid if len(entry.grid) > 0 else self.centre_grid, dtype=float)
+                 for entry in self.inputs]
+        axes = np.meshgrid(*grids, indexing="ij")  # the first input varies slowest
+        return np.stack([a.ravel() for a in axes], axis=-1)
 
     def validate(self, num_joints: int) -> None:
         """Raise ``ValueError`` naming the field and its value if the config is inconsistent."""
         if not (isinstance(num_joints, int | np.integer) and num_joints >= 1):
             raise ValueError(f"RbfnConfig num_joints = {num_joints!r}: expected an int >= 1")
+        if self.law not in LAWS:
+            raise ValueError(f"RbfnConfig law = {self.law!r}: expected one of {LAWS}")
+        if len(self.inputs) == 0:
+            raise ValueError("RbfnConfig inputs = []: expected at least one input signal")
+        for k, entry in enumerate(self.inputs):
+            if entry.signal not in SIGNALS:
+                raise ValueError(
+                    f"RbfnConfig inputs[{k}].signal = {entry.signal!r}: expected one of {SIGNALS}"
+                )
+            if not (math.isfinite(entry.scale) and entry.scale > 0):
+                raise ValueError(
+                    f"RbfnConfig inputs[{k}].scale = {entry.scale!r}: expected a finite value > 0"
+                    f" ({SIGNAL_UNITS[entry.signal]})"
+                )
+            grid = np.asarray(entry.grid, dtype=float)
+            if grid.ndim != 1 or not np.all(np.isfinite(grid)):
+                raise ValueError(
+                    f"RbfnConfig inputs[{k}].grid = {entry.grid!r}: expected finite values"
+                )
+        d = self.input_dim
         if not (isinstance(self.num_units, int | np.integer) and self.num_units >= 1):
             raise ValueError(f"RbfnConfig num_units = {self.num_units!r}: expected an int >= 1")
+        if self.num_units > MAX_UNITS:
+            raise ValueError(
+                f"RbfnConfig num_units = {self.num_units} exceeds {MAX_UNITS} units per joint"
+            )
         if len(self.initial_centres) > 0:
             rows = [list(row) for row in self.initial_centres]
-            if len(rows) != self.num_units or any(len(row) != INPUT_DIM for row in rows):
+            if len(rows) != self.num_units or any(len(row) != d for row in rows):
                 raise ValueError(
                     f"RbfnConfig initial_centres = {self.initial_centres!r}: expected "
-                    f"num_units = {self.num_units} rows of {INPUT_DIM} values"
+                    f"num_units = {self.num_units} rows of {d} values (one per input)"
                 )
             if not np.all(np.isfinite(np.asarray(rows, dtype=float))):
                 raise ValueError(
@@ -70,14 +239,24 @@ class RbfnConfig:
                 )
         else:
             grid = np.asarray(self.centre_grid, dtype=float)
-            if grid.ndim != 1 or grid.size == 0 or not np.all(np.isfinite(grid)):
+            if grid.ndim != 1 or not np.all(np.isfinite(grid)) or (
+                grid.size == 0 and any(len(entry.grid) == 0 for entry in self.inputs)
+            ):
                 raise ValueError(
                     f"RbfnConfig centre_grid = {self.centre_grid!r}: expected finite values"
                 )
-            if grid.size**INPUT_DIM != self.num_units:
+            sizes = self.lattice_sizes()
+            count = math.prod(sizes)
+            shape = " x ".join(str(n) for n in sizes)
+            if count > MAX_UNITS:
                 raise ValueError(
-                    f"RbfnConfig centre_grid = {self.centre_grid!r} gives {grid.size}^2 = "
-                    f"{grid.size**INPUT_DIM} centres but num_units = {self.num_units}"
+                    f"RbfnConfig centre_grid / inputs[].grid give a lattice of {shape} = "
+                    f"{count} units per joint, which exceeds {MAX_UNITS}: use fewer grid points"
+                )
+            if count != self.num_units:
+                raise ValueError(
+                    f"RbfnConfig centre_grid = {self.centre_grid!r} gives a lattice of {shape} = "
+                    f"{count} centres but num_units = {self.num_units}"
                 )
         if not (np.isfinite(self.initial_sigma) and self.initial_sigma > 0):
             raise ValueError(
@@ -94,13 +273,104 @@ class RbfnConfig:
                 )
             if not np.all(np.isfinite(rates)) or np.any(rates < 0):
                 raise ValueError(f"RbfnConfig {name} = {value!r}: expected finite values >= 0")
+        for name in ("leakage_weights", "leakage_centres", "leakage_sigmas"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value >= 0):
+                raise ValueError(f"RbfnConfig {name} = {value!r}: expected a finite value >= 0")
+            if self.law == "paper" and value != 0:
+                raise ValueError(
+                    f"RbfnConfig {name} = {value!r}: used by law 'gradient' only (the paper's "
+                    "leakage is its learning rate): set it to 0 or law to 'gradient'"
+                )
+        if not (math.isfinite(self.sigma_min) and self.sigma_min >= 0):
+            raise ValueError(f"RbfnConfig sigma_min = {self.sigma_min!r}: expected a value >= 0")
+        if not (self.sigma_max > self.sigma_min):  # also NaN
+            raise ValueError(
+                f"RbfnConfig sigma_max = {self.sigma_max!r}: expected a value > sigma_min = "
+                f"{self.sigma_min!r}"
+            )
+        if not (self.sigma_min <= self.initial_sigma <= self.sigma_max):
+            raise ValueError(
+                f"RbfnConfig initial_sigma = {self.initial_sigma!r}: expected a value in "
+                f"[sigma_min, sigma_max] = [{self.sigma_min!r}, {self.sigma_max!r}]"
+            )
+        for name in ("centre_bound", "weight_bound"):
+            value = getattr(self, name)
+            if not value > 0:
+                raise ValueError(f"RbfnConfig {name} = {value!r}: expected a value > 0 (or inf)")
+        if np.abs(self.initial_centres_array()).max() > self.centre_bound:
+            raise ValueError(
+                f"RbfnConfig centre_bound = {self.centre_bound!r}: the initial centres reach "
+                f"{np.abs(self.initial_centres_array()).max()!r}, expected them inside"
+            )
+        if abs(self.initial_weight) * math.sqrt(self.num_weights) > self.weight_bound:
+            raise ValueError(
+                f"RbfnConfig weight_bound = {self.weight_bound!r}: the initial weights have "
+                f"norm {abs(self.initial_weight) * math.sqrt(self.num_weights)!r}, expected "
+                "them inside"
+            )
+        if not (0 < self.projection_layer < 1):
+            raise ValueError(
+                f"RbfnConfig projection_layer = {self.projection_layer!r}: expected a value in "
+                "(0, 1)"
+            )
+        if not (math.isfinite(self.robust_gain) and self.robust_gain >= 0):
+            raise ValueError(
+                f"RbfnConfig robust_gain = {self.robust_gain!r}: expected a finite value >= 0"
+            )
+        if not (math.isfinite(self.robust_width) and self.robust_width > 0):
+            raise ValueError(
+                f"RbfnConfig robust_width = {self.robust_width!r}: expected a finite value > 0"
+            )
+
+
+# --- the network's definitions (shared with simulate.py and analysis.py) -----------------------
+
+
+def state_size(num_joints: int, num_units: int, input_dim: int, bias_unit: bool = False) -> int:
+    """Na (L + bias) weights, Na L d centre coordinates and Na L widths."""
+    return num_joints * (num_units + int(bias_unit) + num_units * input_dim + num_units)
+
+
+def unpack(
+    x: np.ndarray, num_joints: int, num_units: int, input_dim: int, bias_unit: bool = False
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Split RbfnBank states (last axis) into W (..., Na, M), c (..., Na, L, d), sigma (..., Na, L).
+
+    ``M = L + bias_unit``. The layout is [W, c, sigma], each row-major; the leading axes of
+    ``x`` (e.g. samples of a log, (N, size)) are kept. Returns views when ``x`` is an array.
+    """
+    x = np.asarray(x, dtype=float)
+    size = state_size(num_joints, num_units, input_dim, bias_unit)
+    if x.ndim == 0 or x.shape[-1] != size:
+        raise ValueError(f"RbfnBank state has shape {x.shape}: expected (..., {size})")
+    lead = x.shape[:-1]
+    nw = num_joints * (num_units + int(bias_unit))
+    nc = nw + num_joints * num_units * input_dim
+    W = x[..., :nw].reshape(*lead, num_joints, num_units + int(bias_unit))
+    c = x[..., nw:nc].reshape(*lead, num_joints, num_units, input_dim)
+    sigma = x[..., nc:].reshape(*lead, num_joints, num_units)
+    return W, c, sigma
+
+
+def network_inputs(config: RbfnConfig, signals: dict) -> np.ndarray:
+    """The networks' inputs ``x (..., Na, d)`` from named signals (each (..., Na)).
+
+    ``signals`` maps the names of :data:`SIGNALS` the config uses to arrays; ``x[..., i, k]``
+    is joint i's ``signals[inputs[k].signal]`` divided by ``inputs[k].scale``.
+    """
+    columns = []
+    for entry in config.inputs:
+        value = np.asarray(signals[entry.signal], dtype=float)
+        columns.append(value if entry.scale == 1.0 else value / entry.scale)
+    return np.stack(columns, axis=-1)
 
 
 def activations(x: np.ndarray, c: np.ndarray, sigma: np.ndarray) -> np.ndarray:
     """Gaussian activations ``R_j = exp(-||x - c_j||^2 / (2 s_j^2))`` (paper eq 21).
 
-    Shapes broadcast over leading axes: ``x (..., 2)``, ``c (..., L, 2)``, ``sigma (..., L)``
-    give ``R (..., L)``; e.g. the whole bank at once with ``x (Na, 2)``. ``sigma`` must be > 0
+    Shapes broadcast over leading axes: ``x (..., d)``, ``c (..., L, d)``, ``sigma (..., L)``
+    give ``R (..., L)``; e.g. the whole bank at once with ``x (Na, d)``. ``sigma`` must be > 0
     (not checked here; :class:`RbfnBank` checks its state).
     """
     x = np.asarray(x, dtype=float)
@@ -110,13 +380,73 @@ def activations(x: np.ndarray, c: np.ndarray, sigma: np.ndarray) -> np.ndarray:
     return np.exp(-d2 / (2.0 * sigma**2))
 
 
+def activation_gradients(
+    x: np.ndarray, c: np.ndarray, sigma: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``R (..., L)``, ``dR_j/dc_j (..., L, d)`` and ``dR_j/dsigma_j (..., L)``.
+
+    ``dR_j/dc_j = R_j (x - c_j) / s_j^2`` and ``dR_j/ds_j = R_j ||x - c_j||^2 / s_j^3``
+    (shapes as in :func:`activations`).
+    """
+    x = np.asarray(x, dtype=float)
+    c = np.asarray(c, dtype=float)
+    sigma = np.asarray(sigma, dtype=float)
+    diff = x[..., np.newaxis, :] - c
+    d2 = np.sum(diff * diff, axis=-1)
+    inv_s2 = 1.0 / (sigma * sigma)
+    R = np.exp(-0.5 * d2 * inv_s2)
+    dR_dc = (R * inv_s2)[..., np.newaxis] * diff
+    dR_dsigma = R * d2 * inv_s2 / sigma
+    return R, dR_dc, dR_dsigma
+
+
+def taylor_regressor(x: np.ndarray, c: np.ndarray, sigma: np.ndarray) -> np.ndarray:
+    """``Psi = R - R'_c c - R'_s sigma`` (..., L): the gradient law's weight regressor."""
+    R, dR_dc, dR_dsigma = activation_gradients(x, c, sigma)
+    return R - np.sum(dR_dc * np.asarray(c, dtype=float), axis=-1) - dR_dsigma * sigma
+
+
 def output(W: np.ndarray, R: np.ndarray) -> np.ndarray:
     """Network output by the weighted sum ``y = W^T R`` (paper eq 12), over the last axis."""
     return np.sum(np.asarray(W, dtype=float) * np.asarray(R, dtype=float), axis=-1)
 
 
+def _ramp(s: np.ndarray) -> np.ndarray:
+    """Smoothstep ``s^2 (3 - 2 s)`` of s clipped to [0, 1]: 0 inside, 1 on and past a bound."""
+    s = np.clip(s, 0.0, 1.0)
+    return s * s * (3.0 - 2.0 * s)
+
+
+def project_box(theta, dtheta, lower: float, upper: float, layer: float) -> np.ndarray:
+    """``dtheta`` with its outward part scaled by ``1 - ramp`` near ``lower`` / ``upper``.
+
+    ``layer`` (> 0) is the width of each boundary layer; an infinite bound (or ``lower = 0``
+    for the widths, see :class:`RbfnConfig`) is not applied. Elementwise on arrays.
+    """
+    out = np.array(dtheta, dtype=float, copy=True)
+    theta = np.asarray(theta, dtype=float)
+    if math.isfinite(upper):
+        scale = 1.0 - _ramp((theta - (upper - layer)) / layer)
+        out = np.where(out > 0, out * scale, out)
+    if math.isfinite(lower):
+        scale = 1.0 - _ramp(((lower + layer) - theta) / layer)
+        out = np.where(out < 0, out * scale, out)
+    return out
+
+
+def project_ball(W, dW, bound: float, layer: float) -> np.ndarray:
+    """``dW (..., M)``, its outward radial part scaled by ``1 - ramp`` near ``||W|| = bound``."""
+    W = np.asarray(W, dtype=float)
+    dW = np.asarray(dW, dtype=float)
+    norm2 = np.sum(W * W, axis=-1, keepdims=True)
+    radial = np.sum(W * dW, axis=-1, keepdims=True)
+    lam = _ramp((np.sqrt(norm2) - (bound - layer)) / layer)
+    lam = np.where(radial > 0, lam, 0.0)
+    return dW - lam * radial / np.where(norm2 > 0, norm2, 1.0) * W
+
+
 class RbfnBank(LeafSystem):
-    """A bank of Na Gaussian RBF networks, ``y_i = W_i^T R_i(x_i)``, ``x_i = [e_i, edot_i]``.
+    """A bank of Na Gaussian RBF networks, ``y_i = W_i^T R_i(x_i)`` (module docstring).
 
     .. pydrake_system::
 
@@ -129,65 +459,90 @@ class RbfnBank(LeafSystem):
         - y
         - parameters
 
-    Ports:
+    (The ports of the paper's inputs. In general the bank has one input port per distinct
+    signal of ``config.inputs``, named after it, in order of first use, and then ``r``.)
+
+    Ports (Na = num_joints):
         e (Na): rad, joint error e = q - q_d.
         edot (Na): rad/s, its rate.
-        r (Na): rad/s, the filtered error r = edot + Lambda e; drives the adaptation only.
-        y (Na): N m, the networks' outputs; depends on e, edot and the state (not on r, so
-            there is no direct feedthrough from r).
-        parameters (4 Na L): the continuous state, in the layout below.
+        q (Na): rad, measured active-joint angles.
+        v (Na): rad/s, measured active-joint velocities.
+        q_d (Na): rad, desired active-joint angles.
+        v_d (Na): rad/s, desired active-joint velocities.
+        a_d (Na): rad/s^2, desired active-joint accelerations (the trajectory's vdot_d).
+        r (Na): rad/s, the filtered error r = edot + Lambda e; drives the adaptation (and the
+            robust term, when ``robust_gain > 0``).
+        y (Na): N m, the networks' outputs; depends on the input signals and the state (no
+            direct feedthrough from r, except through the robust term).
+        parameters (size): the continuous state, in the layout below.
 
-    Continuous state (size 4 Na L), flattened C-order in this order:
-        W (Na, L): output weights, N m; ``W[i, j]`` at ``i L + j``.
-        c (Na, L, 2): centres [rad, rad/s]; ``c[i, j, k]`` at ``Na L + 2 (i L + j) + k``.
-        sigma (Na, L): variances (widths), input units; ``sigma[i, j]`` at ``3 Na L + i L + j``.
-    Use :meth:`unpack` and :meth:`pack` rather than indices.
+    Continuous state, flattened C-order in this order (d = len(inputs), M = L + bias_unit):
+        W (Na, M): output weights, N m; ``W[i, j]`` at ``i M + j`` (bias unit last).
+        c (Na, L, d): centres, normalised input units; ``c[i, j, k]`` at
+            ``Na M + d (i L + j) + k``.
+        sigma (Na, L): widths, normalised input units; ``sigma[i, j]`` at
+            ``Na M + Na L d + i L + j``.
+    Use :meth:`unpack` (or the module's :func:`unpack`) and :meth:`pack` rather than indices.
 
-    Time derivatives: the adaptation laws (paper eq 30-32), per joint i,
+    Time derivatives, per joint i: the ``paper`` law (eq 30-32),
         dW_i = -G1_i R_i r_i - G1_i |r_i| W_i,
         dc_i = -G2_i |r_i| c_i,
-        ds_i = -G3_i |r_i| s_i.
-    In weights-only mode (``tune_centres_and_sigmas = False``) c and sigma stay in the state
-    with zero derivative, so the state layout and the logs are the same in both modes.
+        ds_i = -G3_i |r_i| s_i,
+    or the ``gradient`` law of the module docstring; then the projection onto the configured
+    bounds. With ``tune_centres_and_sigmas = False`` (the controller's ``rbfn_weights``) c and
+    sigma stay in the state with zero derivative, so the state layout and the logs are the
+    same in both modes.
 
-    The variances must stay positive (the law ``ds = -G3 |r| s`` keeps them positive in exact
-    arithmetic). If any sigma in the state is <= 0 or NaN when y or the derivatives are
-    evaluated, a ``RuntimeError`` names the joint, unit and value, and a simulation stops there
-    instead of producing NaN.
+    The widths must stay positive. If any sigma in the state is <= 0 or NaN when y or the
+    derivatives are evaluated, a ``RuntimeError`` names the joint, unit and value, and a
+    simulation stops there instead of producing NaN.
     """
 
-    def __init__(self, config: RbfnConfig, num_joints: int):
+    def __init__(self, config: RbfnConfig, num_joints: int, tune_centres_and_sigmas: bool = True):
         super().__init__()
         config.validate(num_joints)
         self._config = config
         self._na = int(num_joints)
         self._L = int(config.num_units)
+        self._d = config.input_dim
+        self._bias = bool(config.bias_unit)
+        self._M = config.num_weights
         self._g1 = np.asarray(config.learning_rate_weights, dtype=float)
         self._g2 = np.asarray(config.learning_rate_centres, dtype=float)
         self._g3 = np.asarray(config.learning_rate_sigmas, dtype=float)
-        self._tune = bool(config.tune_centres_and_sigmas)
-        # Per state entry: its joint, and minus its law's learning rate. Every law has the
-        # leakage term -G |r_i| (entry), so all of them are one product over the state; the
+        self._tune = bool(tune_centres_and_sigmas)
+        self._gradient = config.law == "gradient"
+        self._scales = [float(entry.scale) for entry in config.inputs]
+        self._project = any(
+            math.isfinite(b) for b in (config.sigma_max, config.centre_bound, config.weight_bound)
+        ) or config.sigma_min > 0
+        self._robust = config.robust_gain > 0
+        # Paper law: per state entry, its joint and minus its law's learning rate. Every law has
+        # the leakage term -G |r_i| (entry), so all of them are one product over the state; the
         # weights add -G1 R r_i. Weights-only mode has rate 0 on the centres and variances.
-        na, L = self._na, self._L
+        na, L, d, M = self._na, self._L, self._d, self._M
         per_joint = np.arange(na)
         self._joint_of_entry = np.concatenate(
-            [np.repeat(per_joint, L), np.repeat(per_joint, 2 * L), np.repeat(per_joint, L)]
+            [np.repeat(per_joint, M), np.repeat(per_joint, d * L), np.repeat(per_joint, L)]
         )
         g2, g3 = (self._g2, self._g3) if self._tune else (0.0 * self._g2, 0.0 * self._g3)
         self._minus_rate = -np.concatenate(
-            [np.repeat(self._g1, L), np.repeat(g2, 2 * L), np.repeat(g3, L)]
+            [np.repeat(self._g1, M), np.repeat(g2, d * L), np.repeat(g3, L)]
         )
 
-        self._e = self.DeclareVectorInputPort("e", self._na)
-        self._edot = self.DeclareVectorInputPort("edot", self._na)
+        self._signal_ports = {
+            name: self.DeclareVectorInputPort(name, self._na) for name in config.signals()
+        }
+        self._inputs = [self._signal_ports[entry.signal] for entry in config.inputs]
         self._r = self.DeclareVectorInputPort("r", self._na)
-        state_index = self.DeclareContinuousState(BasicVector(self.initial_state()))
+        x0 = self.initial_state()
+        self._W0, self._c0, self._s0 = (a.copy() for a in self.unpack(x0))
+        state_index = self.DeclareContinuousState(BasicVector(x0))
+        tickets = {port.ticket() for port in self._signal_ports.values()} | {self.xc_ticket()}
+        if self._robust:
+            tickets.add(self._r.ticket())
         self.DeclareVectorOutputPort(
-            "y",
-            BasicVector(self._na),
-            self._calc_y,
-            prerequisites_of_calc={self._e.ticket(), self._edot.ticket(), self.xc_ticket()},
+            "y", BasicVector(self._na), self._calc_y, prerequisites_of_calc=tickets
         )
         self.DeclareStateOutputPort("parameters", state_index)
 
@@ -198,40 +553,45 @@ class RbfnBank(LeafSystem):
 
     @property
     def num_units(self) -> int:
-        """L, hidden units per network."""
+        """L, Gaussian units per network."""
         return self._L
+
+    @property
+    def input_dim(self) -> int:
+        """d, each network's input dimension."""
+        return self._d
+
+    @property
+    def tunes_centres_and_sigmas(self) -> bool:
+        return self._tune
 
     @property
     def config(self) -> RbfnConfig:
         return self._config
 
     def state_size(self) -> int:
-        """4 Na L: W, c (two coordinates) and sigma."""
-        return 4 * self._na * self._L
+        """Na (M + L d + L): W, c (d coordinates) and sigma."""
+        return state_size(self._na, self._L, self._d, self._bias)
 
     def initial_state(self) -> np.ndarray:
         """The state at t = 0: W = initial_weight, c = the initial centres, s = initial_sigma."""
-        W = np.full((self._na, self._L), float(self._config.initial_weight))
-        c = np.broadcast_to(self._config.initial_centres_array(), (self._na, self._L, INPUT_DIM))
+        W = np.full((self._na, self._M), float(self._config.initial_weight))
+        c = np.broadcast_to(self._config.initial_centres_array(), (self._na, self._L, self._d))
         sigma = np.full((self._na, self._L), float(self._config.initial_sigma))
         return self.pack(W, c, sigma)
 
     def unpack(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Split a state vector (or a logged sample) into W (Na, L), c (Na, L, 2), sigma (Na, L)."""
+        """Split a state vector (or a logged sample) into W (Na, M), c (Na, L, d), sigma (Na, L)."""
         x = np.asarray(x, dtype=float)
         if x.shape != (self.state_size(),):
             raise ValueError(f"RbfnBank state has shape {x.shape}: expected ({self.state_size()},)")
-        n = self._na * self._L
-        W = x[:n].reshape(self._na, self._L).copy()
-        c = x[n : 3 * n].reshape(self._na, self._L, INPUT_DIM).copy()
-        sigma = x[3 * n :].reshape(self._na, self._L).copy()
-        return W, c, sigma
+        return tuple(a.copy() for a in unpack(x, self._na, self._L, self._d, self._bias))
 
     def pack(self, W: np.ndarray, c: np.ndarray, sigma: np.ndarray) -> np.ndarray:
-        """The state vector of ``W (Na, L), c (Na, L, 2), sigma (Na, L)``; inverse of unpack."""
+        """The state vector of ``W (Na, M), c (Na, L, d), sigma (Na, L)``; inverse of unpack."""
         shapes = {
-            "W": (np.asarray(W).shape, (self._na, self._L)),
-            "c": (np.asarray(c).shape, (self._na, self._L, INPUT_DIM)),
+            "W": (np.asarray(W).shape, (self._na, self._M)),
+            "c": (np.asarray(c).shape, (self._na, self._L, self._d)),
             "sigma": (np.asarray(sigma).shape, (self._na, self._L)),
         }
         for name, (got, expected) in shapes.items():
@@ -245,12 +605,9 @@ class RbfnBank(LeafSystem):
 
     def _split(self, context, x) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Views (W, c, sigma) of the state vector ``x``; raises if a variance is not > 0."""
-        n = self._na * self._L
-        sigma = x[3 * n :].reshape(self._na, self._L)
+        W, c, sigma = unpack(x, self._na, self._L, self._d, self._bias)
         if not sigma.min() > 0:  # also catches NaN
             self._raise_bad_sigma(context, sigma)
-        W = x[:n].reshape(self._na, self._L)
-        c = x[n : 3 * n].reshape(self._na, self._L, INPUT_DIM)
         return W, c, sigma
 
     @staticmethod
@@ -263,31 +620,85 @@ class RbfnBank(LeafSystem):
             f"({int(np.count_nonzero(bad))} non-positive)"
         )
 
+    def _x(self, context) -> list[np.ndarray]:
+        """The networks' input, one (Na,) array per dimension (normalised)."""
+        columns = []
+        for port, scale in zip(self._inputs, self._scales, strict=True):
+            value = port.Eval(context)
+            columns.append(value if scale == 1.0 else value / scale)
+        return columns
+
     def _activations(self, context, c, sigma) -> np.ndarray:
-        # activations() for x = [e, edot] per joint, without building x (hot path).
-        de = self._e.Eval(context)[:, None] - c[..., 0]
-        dv = self._edot.Eval(context)[:, None] - c[..., 1]
-        de *= de
-        dv *= dv
-        de += dv
-        de /= sigma * sigma * -2.0
-        return np.exp(de, out=de)
+        # activations() without building x (hot path); the same operations in the same order.
+        acc = None
+        for k, xk in enumerate(self._x(context)):
+            dk = xk[:, None] - c[..., k]
+            dk *= dk
+            if acc is None:
+                acc = dk
+            else:
+                acc += dk
+        acc /= sigma * sigma * -2.0
+        return np.exp(acc, out=acc)
+
+    def _with_bias(self, R: np.ndarray) -> np.ndarray:
+        return np.concatenate([R, np.ones((self._na, 1))], axis=1) if self._bias else R
 
     def _calc_y(self, context, y):
         W, c, sigma = self._parameters(context)
-        R = self._activations(context, c, sigma)
+        R = self._with_bias(self._activations(context, c, sigma))
         R *= W
-        y.SetFromVector(R.sum(axis=1))
+        out = R.sum(axis=1)
+        if self._robust:
+            k, phi = self._config.robust_gain, self._config.robust_width
+            out -= k * np.clip(self._r.Eval(context) / phi, -1.0, 1.0)
+        y.SetFromVector(out)
 
     def DoCalcTimeDerivatives(self, context, derivatives):
         x = context.get_continuous_state_vector().CopyToVector()
-        _, c, sigma = self._split(context, x)
-        R = self._activations(context, c, sigma)
+        W, c, sigma = self._split(context, x)
         r = self._r.Eval(context)
-        # (30)-(32) leakage: -G |r_i| times each entry (W, c, sigma), in one product
-        out = self._minus_rate * np.abs(r)[self._joint_of_entry]
-        out *= x
-        # (30): the weights also get -G1 R r_i
-        R *= (self._g1 * r)[:, None]
-        out[: R.size] -= R.ravel()
+        if self._gradient:
+            out = self._gradient_law(context, W, c, sigma, r)
+        else:
+            R = self._with_bias(self._activations(context, c, sigma))
+            # (30)-(32) leakage: -G |r_i| times each entry (W, c, sigma), in one product
+            out = self._minus_rate * np.abs(r)[self._joint_of_entry]
+            out *= x
+            # (30): the weights also get -G1 R r_i
+            R *= (self._g1 * r)[:, None]
+            out[: R.size] -= R.ravel()
+        if self._project:
+            out = self._projected(W, c, sigma, out)
         derivatives.get_mutable_vector().SetFromVector(out)
+
+    def _gradient_law(self, context, W, c, sigma, r) -> np.ndarray:
+        cfg = self._config
+        X = np.stack(self._x(context), axis=-1)  # (Na, d)
+        R, dR_dc, dR_ds = activation_gradients(X, c, sigma)
+        psi = self._with_bias(R - np.sum(dR_dc * c, axis=-1) - dR_ds * sigma)
+        abs_r = np.abs(r)[:, None]
+        dW = -self._g1[:, None] * (psi * r[:, None] + cfg.leakage_weights * abs_r * W)
+        if self._tune:
+            wr = W[:, : self._L] * r[:, None]  # w_ij r_i, Gaussian units only
+            dc = -self._g2[:, None, None] * (
+                wr[..., None] * dR_dc + cfg.leakage_centres * abs_r[..., None] * (c - self._c0)
+            )
+            ds = -self._g3[:, None] * (wr * dR_ds + cfg.leakage_sigmas * abs_r * (sigma - self._s0))
+        else:
+            dc, ds = np.zeros_like(c), np.zeros_like(sigma)
+        return np.concatenate([dW.ravel(), dc.ravel(), ds.ravel()])
+
+    def _projected(self, W, c, sigma, out) -> np.ndarray:
+        cfg, layer = self._config, self._config.projection_layer
+        dW, dc, ds = (a.copy() for a in unpack(out, self._na, self._L, self._d, self._bias))
+        if math.isfinite(cfg.weight_bound):
+            dW = project_ball(W, dW, cfg.weight_bound, layer * cfg.weight_bound)
+        if math.isfinite(cfg.centre_bound):
+            b = cfg.centre_bound
+            dc = project_box(c, dc, -b, b, layer * b)
+        if math.isfinite(cfg.sigma_max) or cfg.sigma_min > 0:
+            lo = cfg.sigma_min if cfg.sigma_min > 0 else -math.inf
+            span = cfg.sigma_max - cfg.sigma_min if math.isfinite(cfg.sigma_max) else cfg.sigma_min
+            ds = project_box(sigma, ds, lo, cfg.sigma_max, layer * span)
+        return np.concatenate([dW.ravel(), dc.ravel(), ds.ravel()])
