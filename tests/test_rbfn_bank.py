@@ -8,8 +8,25 @@ import numpy as np
 import pytest
 from pydrake.common.yaml import yaml_load_typed
 from pydrake.systems.analysis import ApplySimulatorConfig, Simulator, SimulatorConfig
+from pydrake.systems.framework import DiagramBuilder, LeafSystem
+from pydrake.systems.primitives import LogVectorOutput
 
-from drake_rbfn.systems.rbfn_bank import RbfnBank, RbfnConfig, activations, output
+from drake_rbfn.diagram import build_diagram
+from drake_rbfn.scenario import load_scenario, validate_scenario
+from drake_rbfn.systems.rbfn_bank import (
+    LAWS,
+    SIGNALS,
+    RbfnBank,
+    RbfnConfig,
+    RbfnInput,
+    activation_gradients,
+    activations,
+    output,
+    project_ball,
+    project_box,
+    taylor_regressor,
+    unpack,
+)
 
 NA = 2  # the five-bar's active joints
 L = 25  # the paper's 5 x 5 grid
@@ -392,3 +409,482 @@ def test_simulation_stops_on_nonpositive_sigma():
     simulator = Simulator(bank, context)
     with pytest.raises(RuntimeError, match=r"sigma\[joint 0, unit 3\]"):
         simulator.AdvanceTo(0.1)
+
+
+# --- general inputs: a port per signal, the scale applied -------------------------------------
+
+SIGNAL_VALUES = {  # joint 1, joint 2 per signal (rad, rad/s or rad/s^2)
+    "e": [0.03, -0.02], "edot": [-0.1, 0.2], "q": [1.2, 1.9], "v": [0.8, -1.1],
+    "q_d": [1.1, 2.0], "v_d": [-0.7, 0.4], "a_d": [5.0, -3.0],
+}
+
+
+@pytest.mark.parametrize("name", SIGNALS)
+def test_each_input_name_feeds_its_signal(name, rng):
+    # One input dimension: the bank's ports are that signal and r, and the network sees
+    # signal / scale (a 3-point lattice on the normalised axis).
+    scale = 2.5
+    config = make_config(
+        num_units=3, centre_grid=[-0.5, 0.0, 0.5], inputs=[RbfnInput(signal=name, scale=scale)]
+    )
+    bank = RbfnBank(config, NA)
+    assert [bank.get_input_port(k).get_name() for k in range(bank.num_input_ports())] == [
+        name, "r"
+    ]
+    context = bank.CreateDefaultContext()
+    W = rng.uniform(-1.0, 1.0, size=(NA, 3))
+    c = rng.uniform(-1.0, 1.0, size=(NA, 3, 1))
+    sigma = rng.uniform(0.5, 2.0, size=(NA, 3))
+    context.SetContinuousState(bank.pack(W, c, sigma))
+    value = np.asarray(SIGNAL_VALUES[name])
+    bank.GetInputPort(name).FixValue(context, value)
+    bank.GetInputPort("r").FixValue(context, np.zeros(NA))
+    y = bank.GetOutputPort("y").Eval(context)
+    x = value / scale
+    expected = [
+        sum(W[i, j] * math.exp(-((x[i] - c[i, j, 0]) ** 2) / (2 * sigma[i, j] ** 2))
+            for j in range(3))
+        for i in range(NA)
+    ]
+    np.testing.assert_allclose(y, expected, rtol=0, atol=1e-14)  # 3 terms of size <= 1
+    # and unscaled it would differ (the check sees the scale)
+    assert np.max(np.abs(y - [sum(W[i, j] * math.exp(-((value[i] - c[i, j, 0]) ** 2) / (
+        2 * sigma[i, j] ** 2))for j in range(3)) for i in range(NA)])) > 1e-3
+
+
+def test_several_inputs_share_ports_and_keep_their_order(rng):
+    # Inputs [q / 0.5, v_d / 2, q / 4]: ports q, v_d (once each), r; x_i = [q_i/0.5, v_d_i/2,
+    # q_i/4] against hand-written Gaussians on the 2 x 2 x 2 lattice.
+    inputs = [RbfnInput("q", 0.5), RbfnInput("v_d", 2.0), RbfnInput("q", 4.0)]
+    config = make_config(num_units=8, centre_grid=[-1.0, 1.0], inputs=inputs, bias_unit=True)
+    bank = RbfnBank(config, NA)
+    names = [bank.get_input_port(k).get_name() for k in range(bank.num_input_ports())]
+    assert names == ["q", "v_d", "r"]
+    context = bank.CreateDefaultContext()
+    W = rng.uniform(-1.0, 1.0, size=(NA, 9))  # 8 Gaussians and the bias unit (last)
+    c = rng.uniform(-3.0, 3.0, size=(NA, 8, 3))
+    sigma = rng.uniform(1.0, 3.0, size=(NA, 8))
+    context.SetContinuousState(bank.pack(W, c, sigma))
+    q, v_d = np.array([1.2, 1.9]), np.array([-0.7, 0.4])
+    bank.GetInputPort("q").FixValue(context, q)
+    bank.GetInputPort("v_d").FixValue(context, v_d)
+    bank.GetInputPort("r").FixValue(context, np.zeros(NA))
+    y = bank.GetOutputPort("y").Eval(context)
+    for i in range(NA):
+        x = [q[i] / 0.5, v_d[i] / 2.0, q[i] / 4.0]
+        want = W[i, 8] + sum(
+            W[i, j] * math.exp(-sum((x[k] - c[i, j, k]) ** 2 for k in range(3))
+                               / (2 * sigma[i, j] ** 2))
+            for j in range(8)
+        )
+        assert y[i] == pytest.approx(want, abs=1e-14)
+    # The lattice: first input slowest.
+    _, c0, _ = bank.unpack(bank.initial_state())
+    np.testing.assert_array_equal(c0[0, 1], [-1.0, -1.0, 1.0])
+    np.testing.assert_array_equal(c0[0, 4], [1.0, -1.0, -1.0])
+
+
+def test_module_unpack_is_the_bank_layout(rng):
+    config = make_config(num_units=8, centre_grid=[-1.0, 1.0],
+                         inputs=[RbfnInput("q", 1.0)] * 3, bias_unit=True)
+    bank = RbfnBank(config, NA)
+    states = np.stack([bank.pack(rng.normal(size=(NA, 9)), rng.normal(size=(NA, 8, 3)),
+                                 rng.uniform(0.1, 1, size=(NA, 8))) for _ in range(4)])
+    W, c, sigma = unpack(states, NA, 8, 3, True)  # (4, ...) samples, as a log
+    for k in range(4):
+        for got, want in zip((W[k], c[k], sigma[k]), bank.unpack(states[k]), strict=True):
+            np.testing.assert_array_equal(got, want)
+    with pytest.raises(ValueError, match="shape"):
+        unpack(states, NA, 8, 3, False)
+
+
+def test_robust_term_saturates_r():
+    config = make_config(robust_gain=0.7, robust_width=0.05, initial_weight=0.0)
+    bank = RbfnBank(config, NA)
+    y = bank.GetOutputPort("y").get_index()
+    assert bank.HasDirectFeedthrough(bank.GetInputPort("r").get_index(), y)
+    context = bank.CreateDefaultContext()
+    fix_inputs(bank, context, [0.0, 0.0], [0.0, 0.0], [0.02, -0.3])
+    # y = 0 - k sat(r / phi): -0.7 * 0.4 and +0.7 (saturated)
+    np.testing.assert_allclose(bank.GetOutputPort("y").Eval(context), [-0.28, 0.7], atol=1e-15)
+
+
+# --- the gradient law --------------------------------------------------------------------------
+
+
+def test_activation_gradients_match_central_differences(rng):
+    d, units = 3, 6
+    x = rng.uniform(-1.0, 1.0, size=d)
+    c = rng.uniform(-1.0, 1.0, size=(units, d))
+    sigma = rng.uniform(0.4, 1.0, size=units)
+    R, dR_dc, dR_ds = activation_gradients(x, c, sigma)
+    np.testing.assert_array_equal(R, activations(x, c, sigma))
+    h = 1e-6
+    # Central differences err by h^2 / 6 |R'''| (<= ~1e2 for sigma >= 0.4: 2e-11) plus rounding
+    # eps / h ~ 2e-10: 1e-9 absolute, on derivatives of size ~1.
+    for j in range(units):
+        for k in range(d):
+            cp, cm = c.copy(), c.copy()
+            cp[j, k] += h
+            cm[j, k] -= h
+            fd = (activations(x, cp, sigma)[j] - activations(x, cm, sigma)[j]) / (2 * h)
+            assert dR_dc[j, k] == pytest.approx(fd, abs=1e-9)
+            # only unit j depends on c_j
+            others = np.delete(activations(x, cp, sigma) - R, j)
+            assert np.all(others == 0.0)
+        sp, sm = sigma.copy(), sigma.copy()
+        sp[j] += h
+        sm[j] -= h
+        fd = (activations(x, c, sp)[j] - activations(x, c, sm)[j]) / (2 * h)
+        assert dR_ds[j] == pytest.approx(fd, abs=1e-9)
+    assert np.abs(dR_dc).max() > 0.1 and np.abs(dR_ds).max() > 0.1  # not vacuous
+
+
+def test_taylor_expansion_behind_the_regressor(rng):
+    # y - y* = W~^T Psi + W^T (R'_c c~ + R'_s s~) + W~^T (R'_c c* + R'_s s*) + O(delta^2)
+    # (module docstring): the remainder shrinks 4x when the parameter error halves.
+    x = rng.uniform(-1.0, 1.0, size=2)
+    c = rng.uniform(-1.0, 1.0, size=(5, 2))
+    s = rng.uniform(0.5, 1.0, size=5)
+    W = rng.uniform(-1.0, 1.0, size=5)
+    dirs = rng.normal(size=(5, 2)), rng.normal(size=5), rng.normal(size=5)
+
+    def remainder(delta):
+        c_star, s_star, W_star = c - delta * dirs[0], s - delta * dirs[1], W - delta * dirs[2]
+        _, dR_dc, dR_ds = activation_gradients(x, c, s)
+        Wt, ct, st = W - W_star, c - c_star, s - s_star
+        linear = (Wt @ taylor_regressor(x, c, s)
+                  + W @ (np.sum(dR_dc * ct, axis=-1) + dR_ds * st)
+                  + Wt @ (np.sum(dR_dc * c_star, axis=-1) + dR_ds * s_star))
+        exact = W @ activations(x, c, s) - W_star @ activations(x, c_star, s_star)
+        return exact - linear
+
+    ratios = [remainder(d) / remainder(d / 2) for d in (2e-3, 1e-3, 5e-4)]
+    # second order (a first-order mistake gives 2); the delta^3 term moves it by ~2 %
+    np.testing.assert_allclose(ratios, 4.0, rtol=0.05)
+
+
+def hand_gradient_laws(W, c, sigma, c0, s0, x, r, config, tune):
+    """The gradient law unit by unit, from the closed-form Gaussian derivatives."""
+    g1, g2, g3 = (np.asarray(getattr(config, f"learning_rate_{n}"))
+                  for n in ("weights", "centres", "sigmas"))
+    kW, kc, ks = config.leakage_weights, config.leakage_centres, config.leakage_sigmas
+    na, L, d = c.shape
+    dW, dc, ds = np.zeros_like(W), np.zeros_like(c), np.zeros_like(sigma)
+    for i in range(na):
+        for j in range(L):
+            d2 = sum((x[i][k] - c[i, j, k]) ** 2 for k in range(d))
+            Rj = math.exp(-d2 / (2 * sigma[i, j] ** 2))
+            dRdc = [Rj * (x[i][k] - c[i, j, k]) / sigma[i, j] ** 2 for k in range(d)]
+            dRds = Rj * d2 / sigma[i, j] ** 3
+            psi = Rj - sum(dRdc[k] * c[i, j, k] for k in range(d)) - dRds * sigma[i, j]
+            dW[i, j] = -g1[i] * (psi * r[i] + kW * abs(r[i]) * W[i, j])
+            if tune:
+                for k in range(d):
+                    dc[i, j, k] = -g2[i] * (W[i, j] * r[i] * dRdc[k]
+                                            + kc * abs(r[i]) * (c[i, j, k] - c0[i, j, k]))
+                ds[i, j] = -g3[i] * (W[i, j] * r[i] * dRds + ks * abs(r[i]) * (sigma[i, j]
+                                                                                 - s0[i, j]))
+        if W.shape[1] > L:  # bias unit: Psi = 1
+            dW[i, L] = -g1[i] * (r[i] + kW * abs(r[i]) * W[i, L])
+    return dW, dc, ds
+
+
+GRADIENT = dict(law="gradient", leakage_weights=0.02, leakage_centres=0.3, leakage_sigmas=0.1)
+
+
+@pytest.mark.parametrize("tune", [True, False], ids=["full", "weights_only"])
+@pytest.mark.parametrize("bias", [False, True], ids=["gaussians", "with_bias"])
+@pytest.mark.parametrize("r", R_GRID)
+def test_gradient_law_term_by_term(tune, bias, r, rng):
+    config = make_config(bias_unit=bias, **GRADIENT)
+    bank = RbfnBank(config, NA, tune_centres_and_sigmas=tune)
+    context = bank.CreateDefaultContext()
+    W0, c0, s0 = bank.unpack(bank.initial_state())
+    W, c, sigma = random_state(bank, rng)
+    if bias:
+        W = np.concatenate([W, rng.uniform(-1, 1, size=(NA, 1))], axis=1)
+    context.SetContinuousState(bank.pack(W, c, sigma))
+    e, edot = [0.2, -0.6], [-0.9, 0.45]
+    fix_inputs(bank, context, e, edot, r)
+    dW, dc, ds = bank.unpack(bank.EvalTimeDerivatives(context).CopyToVector())
+    x = np.stack([e, edot], axis=-1)
+    want = hand_gradient_laws(W, c, sigma, c0, s0, x, np.asarray(r), config, tune)
+    # O(1) terms (|dR| <= ~1/sigma <= 5) times rates <= 0.05, summed in another order.
+    for got, expected in zip((dW, dc, ds), want, strict=True):
+        np.testing.assert_allclose(got, expected, rtol=0, atol=1e-14)
+    if not tune:
+        assert np.all(dc == 0.0) and np.all(ds == 0.0)
+    # The Taylor correction is present: Psi differs from R (else the law would be eq 30's).
+    R = activations(x, c, sigma)
+    g1 = np.asarray(config.learning_rate_weights)[:, None]
+    paper_like = -g1 * (R * np.asarray(r)[:, None]
+                        + 0.02 * np.abs(r)[:, None] * W[:, : bank.num_units])
+    if np.any(np.asarray(r) != 0):
+        assert np.abs(dW[:, : bank.num_units] - paper_like).max() > 1e-4
+
+
+def test_gradient_law_lowers_the_lyapunov_cross_term(rng):
+    # Without leakage, W~^T Wdot / G_W + sum c~ cdot / G_c + ... = -r (W~^T Psi + W^T (R'_c c~ +
+    # R'_s s~)): the law's derivative is minus r times the gradient of y's linearisation, i.e.
+    # d/dt of the Taylor-linearised output error has the sign of -r. Checked by the exact
+    # identity ydot = sum_j (R_j dW_j + w_j dR_j/dc_j . dc_j + w_j dR_j/ds_j ds_j) at fixed x.
+    config = make_config(law="gradient")
+    bank = RbfnBank(config, NA)
+    context = bank.CreateDefaultContext()
+    W, c, sigma = random_state(bank, rng)
+    context.SetContinuousState(bank.pack(W, c, sigma))
+    e, edot, r = [0.1, -0.3], [0.2, 0.1], [0.5, -0.5]
+    fix_inputs(bank, context, e, edot, r)
+    dW, dc, ds = bank.unpack(bank.EvalTimeDerivatives(context).CopyToVector())
+    x = np.stack([e, edot], axis=-1)
+    R, dR_dc, dR_ds = activation_gradients(x, c, sigma)
+    ydot_params = np.sum(W[..., None] * dR_dc * dc, axis=(-1, -2)) + np.sum(W * dR_ds * ds, -1)
+    # centre and width updates move y against r (a gradient step on -r y)
+    assert np.all(ydot_params * np.asarray(r) < 0)
+
+
+# --- projection ---------------------------------------------------------------------------------
+
+BOUNDS = dict(sigma_min=0.1, sigma_max=0.5, centre_bound=1.2, weight_bound=3.0,
+              projection_layer=0.1, initial_sigma=0.141)
+
+
+@pytest.mark.parametrize("law", LAWS)
+def test_projection_never_points_out_of_the_bounds(law, rng):
+    # Adversarial evaluations: states on, inside and beyond every bound; large inputs and r
+    # of both signs; large rates. On or past a bound the update never points outward.
+    extra = GRADIENT if law == "gradient" else {}
+    config = make_config(learning_rate_weights=[50.0, 50.0], learning_rate_centres=[50.0, 50.0],
+                         learning_rate_sigmas=[50.0, 50.0], **BOUNDS, **{**extra, "law": law})
+    bank = RbfnBank(config, NA)
+    context = bank.CreateDefaultContext()
+    hits = 0
+    for _ in range(200):
+        sigma = rng.choice([0.1, 0.5, 0.05, 0.7, 0.3], size=(NA, L))
+        c = rng.choice([-1.2, 1.2, -1.5, 1.5, 0.0, 1.15], size=(NA, L, 2))
+        W = rng.normal(size=(NA, L))
+        W *= rng.choice([3.0, 4.0, 2.95, 1.0], size=(NA, 1)) / np.linalg.norm(W, axis=1)[:, None]
+        context.SetContinuousState(bank.pack(W, c, sigma))
+        fix_inputs(bank, context, rng.uniform(-2, 2, NA), rng.uniform(-2, 2, NA),
+                   rng.choice([-5.0, 5.0], NA))
+        dW, dc, ds = bank.unpack(bank.EvalTimeDerivatives(context).CopyToVector())
+        assert np.all(ds[sigma >= 0.5] <= 0) and np.all(ds[sigma <= 0.1] >= 0)
+        assert np.all((np.sign(c) * dc)[np.abs(c) >= 1.2] <= 0)
+        radial = np.sum(W * dW, axis=1)
+        on = np.linalg.norm(W, axis=1) >= 3.0 - 1e-12
+        assert np.all(radial[on] <= 1e-12 * np.abs(dW[on]).sum())  # zero to rounding
+        hits += int(on.sum()) + int(np.count_nonzero(sigma >= 0.5))
+    assert hits > 100  # the bounds were reached
+
+
+def test_projection_is_continuous_and_inactive_inside():
+    theta = np.array([0.0, 0.85, 0.9, 0.95, 1.0, 1.1])
+    d = np.ones_like(theta)
+    # bound 1, layer 0.1: untouched below 0.9, 1 - s^2 (3 - 2 s) in the layer, 0 on and past
+    np.testing.assert_allclose(project_box(theta, d, -1.0, 1.0, 0.1),
+                               [1.0, 1.0, 1.0, 0.5, 0.0, 0.0], atol=1e-12)
+    np.testing.assert_array_equal(project_box(theta, -d, -1.0, 1.0, 0.1), -d)  # inward: free
+    W = np.array([[3.0, 0.0], [0.0, 1.0]])
+    dW = np.array([[1.0, 2.0], [1.0, 1.0]])
+    np.testing.assert_allclose(project_ball(W, dW, 3.0, 0.3), [[0.0, 2.0], [1.0, 1.0]],
+                               atol=1e-15)
+
+
+def test_projection_holds_under_adversarial_simulation():
+    # Constant large r and inputs drive the parameters outward for 2 s (rates 5, |r| = 2: the
+    # widths would cross 0 within ~0.1 s unprojected); the error-controlled integrator keeps
+    # the bounds to its accuracy (the update vanishes on the bound, so the parameters approach
+    # it; 1e-6 relative allows for the step error).
+    rates = [5.0, 5.0]
+    config = make_config(learning_rate_weights=rates, learning_rate_centres=rates,
+                         learning_rate_sigmas=rates, **BOUNDS, **GRADIENT)
+    bank = RbfnBank(config, NA)
+    reached = []
+    for r in ([2.0, -2.0], [-2.0, 2.0]):
+        context = bank.CreateDefaultContext()
+        fix_inputs(bank, context, [0.9, -0.8], [-1.0, 0.7], r)
+        simulator = Simulator(bank, context)
+        ApplySimulatorConfig(SimulatorConfig(accuracy=1e-6, max_step_size=1e-3), simulator)
+        simulator.AdvanceTo(2.0)
+        W, c, sigma = bank.unpack(context.get_continuous_state_vector().CopyToVector())
+        assert np.linalg.norm(W, axis=1).max() <= 3.0 * (1 + 1e-6)
+        assert np.abs(c).max() <= 1.2 * (1 + 1e-6)
+        assert sigma.min() >= 0.1 * (1 - 1e-6) and sigma.max() <= 0.5 * (1 + 1e-6)
+        reached.append([np.linalg.norm(W, axis=1).max() / 3.0, np.abs(c).max() / 1.2,
+                        0.1 / sigma.min(), sigma.max() / 0.5])
+    # the weight norm and the lower width bound were pressed (else the check would be vacuous;
+    # the centres and the upper width stop short as their activations fade; the evaluation
+    # test above covers those bounds)
+    pressed = np.max(reached, axis=0)
+    assert pressed[0] > 0.99 and pressed[2] > 0.95, pressed
+
+
+# --- configuration: new fields -----------------------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    "changes, match",
+    [
+        (dict(law="lyapunov"), "law = 'lyapunov'"),
+        (dict(inputs=[RbfnInput("e", 1.0), RbfnInput("qdd", 1.0)]), r"inputs\[1\].signal = 'qdd'"),
+        (dict(inputs=[RbfnInput("e", 0.0), RbfnInput("edot", 1.0)]), r"inputs\[0\].scale = 0.0"),
+        (dict(inputs=[RbfnInput("e", 1.0), RbfnInput("edot", -2.0)]), r"inputs\[1\].scale"),
+        (dict(inputs=[]), "inputs"),
+        (dict(sigma_min=0.2, sigma_max=0.2, initial_sigma=0.2), "sigma_max = 0.2"),
+        (dict(sigma_min=0.3, sigma_max=0.2), "sigma_max"),
+        (dict(sigma_min=-0.1), "sigma_min"),
+        (dict(sigma_min=0.2), "initial_sigma"),
+        (dict(inputs=[RbfnInput("e", 1.0)] * 4), "5 x 5 x 5 x 5 = 625 units per joint.*400"),
+        (dict(num_units=401, initial_centres=[[0.0, 0.0]] * 401), "num_units = 401 exceeds"),
+        (dict(learning_rate_centres=[-0.01, 0.0]), "learning_rate_centres"),
+        (dict(leakage_weights=0.1), "leakage_weights = 0.1: used by law 'gradient' only"),
+        (dict(law="gradient", leakage_sigmas=-1.0), "leakage_sigmas = -1.0"),
+        (dict(centre_bound=0.5), "centre_bound = 0.5"),
+        (dict(weight_bound=0.4), "weight_bound = 0.4"),
+        (dict(projection_layer=1.0), "projection_layer"),
+        (dict(robust_gain=-1.0), "robust_gain"),
+        (dict(robust_width=0.0), "robust_width"),
+        (dict(inputs=[RbfnInput("e", 1.0)]), "lattice of 5 = 5 centres but num_units = 25"),
+    ],
+)
+def test_bad_new_config_is_a_one_line_error_naming_the_field(changes, match):
+    config = make_config(**changes)
+    with pytest.raises(ValueError, match=match) as error:
+        RbfnBank(config, NA)
+    assert "\n" not in str(error.value)
+
+
+def test_scenario_rejects_centre_rates_with_weights_only():
+    s = load_scenario("circle_weights")
+    s.controller.rbfn.learning_rate_sigmas = [0.0, 1e-3]
+    with pytest.raises(ValueError, match=r"controller.rbfn.learning_rate_sigmas = \[0.0, 0.001\] "
+                       r"but controller.kind = 'rbfn_weights'.*set it to 0 or kind to 'rbfn_full'"):
+        validate_scenario(s)
+    s.controller.kind = "rbfn_full"
+    validate_scenario(s)  # the same settings are consistent when the centres adapt
+    s.controller.rbfn.law = "newton"
+    with pytest.raises(ValueError, match="controller.rbfn: RbfnConfig law = 'newton'"):
+        validate_scenario(s)
+
+
+def test_diagram_connects_every_signal():
+    # A bank on all seven signals (one unit): each of its input ports carries the signal of
+    # its name, read from the block that computes it, at a time off the start.
+    s = load_scenario("circle_full")
+    s.controller.rbfn = RbfnConfig(
+        num_units=1, centre_grid=[0.0], inputs=[RbfnInput(n, 1.0) for n in SIGNALS]
+    )
+    handles = build_diagram(s)
+    context = handles.diagram.CreateDefaultContext()
+    handles.set_initial_state(context)
+    context.SetTime(0.37)
+    system = handles.systems
+    bank = system["rbfn_bank"]
+    where = {"e": ("reference", "e"), "edot": ("reference", "edot"), "r": ("reference", "r"),
+             "q_d": ("trajectory", "q_d"), "v_d": ("trajectory", "v_d"),
+             "a_d": ("trajectory", "vdot_d"), "q": ("active_split", 0), "v": ("active_split", 1)}
+    bank_context = bank.GetMyContextFromRoot(context)
+    for name, (block, port) in where.items():
+        b = system[block]
+        out = b.get_output_port(port) if isinstance(port, int) else b.GetOutputPort(port)
+        want = out.Eval(b.GetMyContextFromRoot(context))
+        np.testing.assert_array_equal(bank.GetInputPort(name).Eval(bank_context), want)
+    values = [bank.GetInputPort(n).Eval(bank_context) for n in SIGNALS]
+    assert len({tuple(np.round(v, 12)) for v in values}) == len(SIGNALS)  # all different
+
+
+# --- closed loop: a constant disturbance is compensated ----------------------------------------
+
+
+class ToyJoints(LeafSystem):
+    """Na unit joints ``m vdot = tau - d`` under ``tau = m vdot_ref + y - K r`` (eq 16 with the
+    exact model), tracking ``q_d = A sin(w t)``; outputs e, edot, r, v_d, a_d of the loop."""
+
+    def __init__(self, m, d, K, Lambda, A, w):
+        super().__init__()
+        self.m, self.d, self.K, self.Lambda, self.A, self.w = m, np.asarray(d), K, Lambda, A, w
+        na = self.d.size
+        self.y = self.DeclareVectorInputPort("y", na)
+        self.DeclareContinuousState(2 * na)  # q, v
+        self.na = na
+        for name in ("e", "edot", "r", "v_d", "a_d"):
+            self.DeclareVectorOutputPort(
+                name, na, lambda context, out, name=name: out.SetFromVector(
+                    self.signals(context)[name]),
+                prerequisites_of_calc={self.time_ticket(), self.xc_ticket()},
+            )
+
+    def signals(self, context):
+        t = context.get_time()
+        x = context.get_continuous_state_vector().CopyToVector()
+        q, v = x[: self.na], x[self.na :]
+        q_d = self.A * np.sin(self.w * t) * np.ones(self.na)
+        v_d = self.A * self.w * np.cos(self.w * t) * np.ones(self.na)
+        a_d = -self.A * self.w**2 * np.sin(self.w * t) * np.ones(self.na)
+        e, edot = q - q_d, v - v_d
+        return {"q": q, "v": v, "e": e, "edot": edot, "r": edot + self.Lambda * e,
+                "v_d": v_d, "a_d": a_d}
+
+    def DoCalcTimeDerivatives(self, context, derivatives):
+        s = self.signals(context)
+        vdot_ref = s["a_d"] - self.Lambda * s["edot"]
+        tau = self.m * vdot_ref + self.y.Eval(context) - self.K * s["r"]
+        derivatives.get_mutable_vector().SetFromVector(
+            np.concatenate([s["v"], (tau - self.d) / self.m]))
+
+
+DISTURBANCE = [1.0, -0.5]  # N m, resisting: the networks must supply +d
+
+
+def toy_loop(config, tune, duration_s=5.0):
+    """(t, e, y) of the toy loop with ``config``'s bank, from rest at q = 0."""
+    builder = DiagramBuilder()
+    joints = builder.AddSystem(ToyJoints(m=0.2, d=DISTURBANCE, K=15.0, Lambda=6.0, A=0.3, w=2.0))
+    bank = builder.AddSystem(RbfnBank(config, NA, tune_centres_and_sigmas=tune))
+    for k in range(bank.num_input_ports()):
+        name = bank.get_input_port(k).get_name()
+        builder.Connect(joints.GetOutputPort(name), bank.get_input_port(k))
+    builder.Connect(bank.GetOutputPort("y"), joints.GetInputPort("y"))
+    log_e = LogVectorOutput(joints.GetOutputPort("e"), builder, publish_period=0.01)
+    log_y = LogVectorOutput(bank.GetOutputPort("y"), builder, publish_period=0.01)
+    diagram = builder.Build()
+    simulator = Simulator(diagram)
+    ApplySimulatorConfig(SimulatorConfig(accuracy=1e-5, max_step_size=0.01), simulator)
+    simulator.AdvanceTo(duration_s)
+    ctx = simulator.get_context()
+    ye = log_e.FindLog(ctx)
+    return ye.sample_times(), ye.data().T, log_y.FindLog(ctx).data().T
+
+
+TOY = dict(law="gradient", inputs=[RbfnInput("e", 0.05), RbfnInput("edot", 0.3)],
+           learning_rate_weights=[30.0, 30.0], learning_rate_centres=[1.0, 1.0],
+           learning_rate_sigmas=[1.0, 1.0], leakage_weights=0.01, leakage_centres=0.1,
+           leakage_sigmas=0.1, initial_sigma=0.7, centre_grid=[-1.0, 0.0, 1.0], num_units=9,
+           initial_weight=0.0, bias_unit=True, sigma_min=0.2, sigma_max=2.0, weight_bound=20.0)
+
+
+@pytest.fixture(scope="module")
+def frozen_toy_loop():
+    zero = [0.0, 0.0]
+    frozen = RbfnConfig(**{**TOY, "learning_rate_weights": zero, "learning_rate_centres": zero,
+                           "learning_rate_sigmas": zero})
+    return toy_loop(frozen, True)
+
+
+@pytest.mark.parametrize("tune", [True, False], ids=["full", "weights_only"])
+def test_gradient_law_compensates_a_constant_disturbance(tune, frozen_toy_loop):
+    t, e, y = toy_loop(RbfnConfig(**TOY), tune)
+    _, e0, y0 = frozen_toy_loop
+    late = t >= 4.0
+    # Frozen networks (y = 0): the PD term alone leaves e = -d / (K Lambda) = -11 / +5.6 mrad.
+    np.testing.assert_allclose(y0, 0.0, atol=1e-15)
+    np.testing.assert_allclose(e0[late].mean(axis=0), -np.asarray(DISTURBANCE) / 90.0,
+                               rtol=0.05)
+    # Adapting: the slow closed-loop pole of the weight integrator is ~G_W / K = 2 1/s, so by
+    # t = 4 s the offset is e^-8 of its start: y supplies d to 2 % (the residual is the
+    # sinusoid's share of r and the leakage), and the error is 10x lower than frozen.
+    np.testing.assert_allclose(y[late].mean(axis=0), DISTURBANCE, rtol=0.02)
+    rms = np.sqrt(np.mean(e[late] ** 2, axis=0))
+    rms0 = np.sqrt(np.mean(e0[late] ** 2, axis=0))
+    assert np.all(rms < rms0 / 10), (rms, rms0)
