@@ -578,6 +578,8 @@ def hand_gradient_laws(W, c, sigma, c0, s0, x, r, config, tune):
             dRdc = [Rj * (x[i][k] - c[i, j, k]) / sigma[i, j] ** 2 for k in range(d)]
             dRds = Rj * d2 / sigma[i, j] ** 3
             psi = Rj - sum(dRdc[k] * c[i, j, k] for k in range(d)) - dRds * sigma[i, j]
+            if not tune:  # fixed centres and widths: no Taylor terms
+                psi = Rj
             dW[i, j] = -g1[i] * (psi * r[i] + kW * abs(r[i]) * W[i, j])
             if tune:
                 for k in range(d):
@@ -615,13 +617,15 @@ def test_gradient_law_term_by_term(tune, bias, r, rng):
         np.testing.assert_allclose(got, expected, rtol=0, atol=1e-14)
     if not tune:
         assert np.all(dc == 0.0) and np.all(ds == 0.0)
-    # The Taylor correction is present: Psi differs from R (else the law would be eq 30's).
+    # The Taylor correction is present when c and sigma adapt (Psi differs from R), and
+    # absent when they are fixed (then the weight law is eq 30's with leakage kappa_W).
     R = activations(x, c, sigma)
     g1 = np.asarray(config.learning_rate_weights)[:, None]
     paper_like = -g1 * (R * np.asarray(r)[:, None]
                         + 0.02 * np.abs(r)[:, None] * W[:, : bank.num_units])
     if np.any(np.asarray(r) != 0):
-        assert np.abs(dW[:, : bank.num_units] - paper_like).max() > 1e-4
+        difference = np.abs(dW[:, : bank.num_units] - paper_like).max()
+        assert difference > 1e-4 if tune else difference < 1e-15
 
 
 def test_gradient_law_lowers_the_lyapunov_cross_term(rng):

@@ -49,7 +49,10 @@ and sigma:
     c_dot_j     = -G_c [ w_j r dR_j/dc_j + kappa_c |r| (c_j - c_j(0)) ],
     sigma_dot_j = -G_s [ w_j r dR_j/dsigma_j + kappa_s |r| (sigma_j - sigma_j(0)) ],
 
-the signs of the printed laws. What remains is
+the signs of the printed laws. When only the weights adapt (``controller.kind =
+rbfn_weights``) the ideal weights are taken for the fixed centres and widths, c~ = sigma~ = 0,
+the Taylor terms drop out of the decomposition and the regressor is ``Psi = R``: the weight law
+is then the paper's (30) with a leakage constant of its own. What remains is
 ``V_dot = -K r^2 + r d_u - |r| (kappa_W W~^T W + kappa_c sum c~ . (c - c0) + ...)``; each
 leakage product is bounded below by (|estimate error|^2 - |ideal - anchor|^2) / 2, so V_dot < 0
 outside a compact set: r and the parameters are uniformly ultimately bounded, and the
@@ -676,7 +679,9 @@ class RbfnBank(LeafSystem):
         cfg = self._config
         X = np.stack(self._x(context), axis=-1)  # (Na, d)
         R, dR_dc, dR_ds = activation_gradients(X, c, sigma)
-        psi = self._with_bias(R - np.sum(dR_dc * c, axis=-1) - dR_ds * sigma)
+        # weights only: the ideal weights are those of the fixed c, sigma (c~ = sigma~ = 0),
+        # so the Taylor terms vanish and the regressor is R itself
+        psi = self._with_bias(R - np.sum(dR_dc * c, axis=-1) - dR_ds * sigma if self._tune else R)
         abs_r = np.abs(r)[:, None]
         dW = -self._g1[:, None] * (psi * r[:, None] + cfg.leakage_weights * abs_r * W)
         if self._tune:
