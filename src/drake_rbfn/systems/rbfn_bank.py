@@ -524,6 +524,7 @@ class RbfnBank(LeafSystem):
         # the leakage term -G |r_i| (entry), so all of them are one product over the state; the
         # weights add -G1 R r_i. Weights-only mode has rate 0 on the centres and variances.
         na, L, d, M = self._na, self._L, self._d, self._M
+        self._offsets = (na * M, na * M + na * L * d)  # where c and sigma start in the state
         per_joint = np.arange(na)
         self._joint_of_entry = np.concatenate(
             [np.repeat(per_joint, M), np.repeat(per_joint, d * L), np.repeat(per_joint, L)]
@@ -608,9 +609,13 @@ class RbfnBank(LeafSystem):
 
     def _split(self, context, x) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Views (W, c, sigma) of the state vector ``x``; raises if a variance is not > 0."""
-        W, c, sigma = unpack(x, self._na, self._L, self._d, self._bias)
+        # unpack()'s layout, with the offsets computed once (hot path)
+        nw, nc = self._offsets
+        sigma = x[nc:].reshape(self._na, self._L)
         if not sigma.min() > 0:  # also catches NaN
             self._raise_bad_sigma(context, sigma)
+        W = x[:nw].reshape(self._na, self._M)
+        c = x[nw:nc].reshape(self._na, self._L, self._d)
         return W, c, sigma
 
     @staticmethod
