@@ -892,3 +892,12 @@ def test_gradient_law_compensates_a_constant_disturbance(tune, frozen_toy_loop):
     rms = np.sqrt(np.mean(e[late] ** 2, axis=0))
     rms0 = np.sqrt(np.mean(e0[late] ** 2, axis=0))
     assert np.all(rms < rms0 / 10), (rms, rms0)
+
+
+@pytest.mark.parametrize("name", ["linear_rbfn_tuned", "circle_rbfn_tuned"])
+def test_tuned_scenarios_build_with_their_inputs(name):
+    s = load_scenario(name)
+    assert s.controller.kind == "rbfn_weights" and s.controller.rbfn.law == "gradient"
+    bank = build_diagram(s).systems["rbfn_bank"]
+    names = [bank.get_input_port(k).get_name() for k in range(bank.num_input_ports())]
+    assert names == ["v_d", "a_d", "r"] and not bank.tunes_centres_and_sigmas
