@@ -628,11 +628,11 @@ def test_gradient_law_term_by_term(tune, bias, r, rng):
         assert difference > 1e-4 if tune else difference < 1e-15
 
 
-def test_gradient_law_lowers_the_lyapunov_cross_term(rng):
-    # Without leakage, W~^T Wdot / G_W + sum c~ cdot / G_c + ... = -r (W~^T Psi + W^T (R'_c c~ +
-    # R'_s s~)): the law's derivative is minus r times the gradient of y's linearisation, i.e.
-    # d/dt of the Taylor-linearised output error has the sign of -r. Checked by the exact
-    # identity ydot = sum_j (R_j dW_j + w_j dR_j/dc_j . dc_j + w_j dR_j/ds_j ds_j) at fixed x.
+def test_centre_and_width_laws_move_y_against_r(rng):
+    # Without leakage, at a fixed input the centre and width updates change the output by
+    # sum_j w_j (dR_j/dc_j . c_dot_j + dR_j/ds_j s_dot_j) = -r sum_j w_j^2 (G_c |dR_j/dc_j|^2
+    # + G_s (dR_j/ds_j)^2): a gradient step on -r y, so its sign is that of -r (a sign
+    # mistake in either law flips it).
     config = make_config(law="gradient")
     bank = RbfnBank(config, NA)
     context = bank.CreateDefaultContext()

@@ -7,7 +7,8 @@ The paper's six cases live in ``scenarios/*.yaml`` (installed with the package):
 
     linear_ctc, linear_weights, linear_full, circle_ctc, circle_weights, circle_full
     (+ linear_full_printed_start: the linear case from the start point as printed, see
-    SCENARIO.md)
+    SCENARIO.md; linear_rbfn_tuned, circle_rbfn_tuned: networks on the desired motion with
+    the gradient law, see their comments)
 
 ``load_scenario("circle_full")`` or ``load_scenario("path/to/case.yaml")``.
 """

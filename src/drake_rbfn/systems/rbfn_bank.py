@@ -19,9 +19,9 @@ disturbance block applies ``-d``). Subtracting ``Ma vdot_ref + Ca v_ref`` from b
     Delta = (Ma - Ma^) vdot_ref + (Ca - Ca^) v_ref + f + d            (the paper's eq 10),
 
 so the networks must learn ``y -> Delta``: for a constant disturbance d, ``y -> d``, the
-torque that cancels it. Joint by joint (one network each; below for one joint, scalar r),
-let ``Delta = W*^T R(x; c*, sigma*) + eps`` with ideal parameters W*, c*, sigma* and a bounded
-approximation error eps. Expanding the Gaussians about the current centres and widths
+torque that cancels it. Joint by joint (one network each; below for joint i, dropping the
+index: scalar r, Delta, y), let ``Delta = W*^T R(x; c*, sigma*) + eps`` with ideal parameters
+W*, c*, sigma* and a bounded approximation error eps. Expanding the Gaussians about the current centres and widths
 (Taylor, first order; ``~`` is estimate minus ideal),
 
     y - Delta = W^T R - W*^T R* - eps
@@ -30,15 +30,17 @@ approximation error eps. Expanding the Gaussians about the current centres and w
 where ``(R'_c c)_j = dR_j/dc_j . c_j``, ``(R'_s sigma)_j = dR_j/dsigma_j sigma_j`` (unit j's
 activation depends on its own centre and width only) and the residual
 ``d_u = W~^T (R'_c c* + R'_s sigma*) + O(|c~|^2 + |sigma~|^2) - eps`` is bounded on the
-bounded parameter set. With the Lyapunov function
+bounded parameter set. With the Lyapunov function (r the vector of all joints, the parameter
+terms summed over the joints' networks)
 
-    V = 1/2 r Ma r + 1/2 W~^T W~ / G_W + 1/2 sum_j (|c~_j|^2 / G_c + sigma~_j^2 / G_s),
+    V = 1/2 r^T Ma r + sum_i [ W~^T W~ / G_W + sum_j (|c~_j|^2 / G_c + sigma~_j^2 / G_s) ] / 2,
 
-and ``Ma_dot - 2 Ca`` skew (a scalar joint: Ca's share cancels), the derivative is
+and ``Ma_dot - 2 Ca`` skew-symmetric (the property the paper uses), ``r^T Ma rdot +
+1/2 r^T Ma_dot r = -r^T K r + r^T (y - Delta)``, and joint i's share of the derivative is
 
-    V_dot = -K r^2 + r d_u + W~^T (r Psi + W_dot / G_W)
-            + sum_j c~_j . (r w_j dR_j/dc_j + c_dot_j / G_c)
-            + sum_j sigma~_j (r w_j dR_j/dsigma_j + sigma_dot_j / G_s),
+    V_dot_i = -K_i r_i^2 + r_i d_u + W~^T (r_i Psi + W_dot / G_W)
+              + sum_j c~_j . (r_i w_j dR_j/dc_j + c_dot_j / G_c)
+              + sum_j sigma~_j (r_i w_j dR_j/dsigma_j + sigma_dot_j / G_s),
     Psi = R - R'_c c - R'_s sigma   (the Taylor-corrected regressor).
 
 The laws cancel the bracketed cross terms and add an e-modification leakage (Narendra and
@@ -49,7 +51,7 @@ and sigma:
     c_dot_j     = -G_c [ w_j r dR_j/dc_j + kappa_c |r| (c_j - c_j(0)) ],
     sigma_dot_j = -G_s [ w_j r dR_j/dsigma_j + kappa_s |r| (sigma_j - sigma_j(0)) ],
 
-the signs of the printed laws. When only the weights adapt (``controller.kind =
+(r = r_i): the signs of the printed laws. When only the weights adapt (``controller.kind =
 rbfn_weights``) the ideal weights are taken for the fixed centres and widths, c~ = sigma~ = 0,
 the Taylor terms drop out of the decomposition and the regressor is ``Psi = R``: the weight law
 is then the paper's (30) with a leakage constant of its own. What remains is
@@ -57,11 +59,10 @@ is then the paper's (30) with a leakage constant of its own. What remains is
 leakage product is bounded below by (|estimate error|^2 - |ideal - anchor|^2) / 2, so V_dot < 0
 outside a compact set: r and the parameters are uniformly ultimately bounded, and the
 leakage keeps the parameters from drifting where r carries no information (the role of
-``kappa``: too large and the equilibrium output shrinks, ``|y| <= |Psi|^2 / kappa_W`` for a
-frozen input, the bound that limits the paper's law, whose kappa is 1). Without the Taylor
-correction (``Psi = R``) the W-equation is the paper's (30) with decoupled leakage; the
-paper's (31)-(32) keep only the leakage terms (no gradient), so they can only shrink c and
-sigma.
+``kappa``: too large and the equilibrium output shrinks: for a frozen input with fixed centres
+the weights settle at ``W = -sign(r) R / kappa_W``, ``|y| = |R|^2 / kappa_W``, the bound that
+limits the paper's law, whose kappa is 1). The paper's (31)-(32) keep only the leakage terms
+(no gradient, anchored at 0), so they can only shrink c and sigma.
 
 Projection (either law, when a bound is finite): ``sigma_min <= sigma <= sigma_max``,
 ``|c_jk| <= centre_bound`` (each normalised coordinate) and ``||W_i|| <= weight_bound``. In a
@@ -423,8 +424,9 @@ def _ramp(s: np.ndarray) -> np.ndarray:
 def project_box(theta, dtheta, lower: float, upper: float, layer: float) -> np.ndarray:
     """``dtheta`` with its outward part scaled by ``1 - ramp`` near ``lower`` / ``upper``.
 
-    ``layer`` (> 0) is the width of each boundary layer; an infinite bound (or ``lower = 0``
-    for the widths, see :class:`RbfnConfig`) is not applied. Elementwise on arrays.
+    ``layer`` (> 0) is the width of each boundary layer; an infinite bound is not applied
+    (the bank passes ``-inf`` for the widths' lower bound when ``sigma_min = 0``).
+    Elementwise on arrays.
     """
     out = np.array(dtheta, dtype=float, copy=True)
     theta = np.asarray(theta, dtype=float)
