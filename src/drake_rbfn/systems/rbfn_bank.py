@@ -21,8 +21,8 @@ disturbance block applies ``-d``). Subtracting ``Ma vdot_ref + Ca v_ref`` from b
 so the networks must learn ``y -> Delta``: for a constant disturbance d, ``y -> d``, the
 torque that cancels it. Joint by joint (one network each; below for joint i, dropping the
 index: scalar r, Delta, y), let ``Delta = W*^T R(x; c*, sigma*) + eps`` with ideal parameters
-W*, c*, sigma* and a bounded approximation error eps. Expanding the Gaussians about the current centres and widths
-(Taylor, first order; ``~`` is estimate minus ideal),
+W*, c*, sigma* and a bounded approximation error eps. Expanding the Gaussians about the
+current centres and widths (Taylor, first order; ``~`` is estimate minus ideal),
 
     y - Delta = W^T R - W*^T R* - eps
               = W~^T (R - R'_c c - R'_s sigma) + W^T (R'_c c~ + R'_s sigma~) + d_u,
