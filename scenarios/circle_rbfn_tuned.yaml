@@ -3,7 +3,8 @@
 # acceleration (where friction and the model error live) plus a bias unit (the disturbance),
 # with a leakage constant of its own instead of the paper's |r| W at the learning rate.
 # Measured (SAP, 1 ms): RMS end-effector error norm 0.091 mm against circle_ctc's 2.59 mm
-# (28x lower), peak torque 23.0 / 9.3 N m against CTC's 18.9 / 7.8 N m (both at t = 0).
+# (28x lower), peak torque 23.0 / 9.2 N m (t = 0 / 1 ms) against CTC's 18.9 / 7.8 N m.
+# (Reduced continuous plant: 0.054 mm, 23.0 / 9.8 N m.)
 trajectory:
   kind: circle
   center_m: [0.066, 0.16]     # m
@@ -16,8 +17,9 @@ controller:
   kind: rbfn_weights
   Lambda: [6.0, 6.0]          # 1/s
   # N m s/rad: joint 2's gain lowered from 15 so that its start torque, K r(0) with
-  # r(0) = -v_d(0) = -1.1 rad/s from rest, stays within 1.25 x CTC's (9.8 N m)
-  K: [15.0, 8.5]
+  # r(0) ~ -v_d(0) = -1.1 rad/s from rest, plus the network's first response to that error,
+  # stays within 1.25 x CTC's (9.8 N m)
+  K: [15.0, 8.0]
   rbfn:
     law: gradient
     inputs:                   # x = [v_d / 2 rad/s, a_d / 10 rad/s^2]: the path spans ~[-1, 1]
