@@ -9,7 +9,7 @@ trajectory:
   start_m: [0.04, 0.2]        # m
   end_m: [0.088, 0.136]       # m
   travel_time_s: 8.0          # s, quintic time scaling
-initial_point_m: [0.039, 0.201]  # m, at rest (SCENARIO.md: the printed 0.251 read as a typo)
+initial_point_m: [0.039, 0.201]  # m, at rest (docs/scenario.md#initial-state: the printed 0.251 read as a typo)
 duration_s: 8.0
 controller:
   kind: rbfn_weights
