@@ -37,9 +37,11 @@ COMPARISON_CASES = (
     "linear_ctc",
     "linear_weights",
     "linear_full",
+    "linear_rbfn_tuned",
     "circle_ctc",
     "circle_weights",
     "circle_full",
+    "circle_rbfn_tuned",
 )
 """The scenarios ``compare`` runs (names of ``scenarios/*.yaml``)."""
 
