@@ -291,6 +291,24 @@ class ActiveJointDynamics:
         v_a = np.asarray(v_a, dtype=float)
         return 0.5 * float(v_a @ M @ v_a)
 
+    def psi_dot_times(self, q_a, v_a, w) -> np.ndarray:
+        """Psidot(q, v) w (n): the rate of Psi along the closed-chain motion, applied to ``w``.
+
+        Zero at the active rows; ``-H_p^+ Hdot_q(Psi v) Psi w`` at the passive ones (from
+        ``H_q Psi = 0``), with ``Hdot_q(v) u`` by polarisation of the constraint bias
+        acceleration, as in ``Ca``.
+        """
+        c = self._configuration(q_a)
+        G = self._closed_constraint_jacobian()[:, self._active_then_passive]
+        H_p_pinv = _left_inverse(G[:, self.num_active :])
+        v_O = c.psi @ np.asarray(v_a, dtype=float)
+        u = c.psi @ np.asarray(w, dtype=float)
+        a = self._constraint_bias(v_O + u)
+        a -= self._constraint_bias(v_O - u)
+        out = np.zeros(len(c.q_O))
+        out[self.passive_index] = -0.25 * (H_p_pinv @ a)
+        return out
+
 
 @dataclass(frozen=True)
 class _Configuration:
