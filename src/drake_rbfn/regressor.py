@@ -47,7 +47,14 @@ from pydrake.multibody.tree import BodyIndex, MultibodyForces_, SpatialInertia_,
 
 from .dynamics import ActiveJointDynamics
 
+
 # --------------------------------------------------------------------- expression compiler
+def _is_zero(e) -> bool:
+    if isinstance(e, symbolic.Expression):
+        return e.EqualTo(symbolic.Expression(0.0))
+    return float(e) == 0.0
+
+
 def _is_zero(e) -> bool:
     if isinstance(e, symbolic.Expression):
         return e.EqualTo(symbolic.Expression(0.0))
@@ -196,10 +203,14 @@ class OpenChainRegressor:
             symbolic_plant.SetVelocities(context, velocity)
             return symbolic_plant.CalcInverseDynamics(context, acceleration, forces)
 
-        # ID(v, a) = M a + C(v) v - tau_g: the gravity cancels in the polarised difference
-        f = inverse_dynamics(zero, a) + 0.25 * (
-            inverse_dynamics(v + u, zero) - inverse_dynamics(v - u, zero)
-        )
+        # ID(v, a) = M a + C(v) v (Drake's inverse dynamics without force elements, so
+        # without gravity or joint damping: gravity is added here, damping is not modelled).
+        # numpy's object loops over Expressions raise spurious floating-point flags.
+        with np.errstate(invalid="ignore"):
+            f = inverse_dynamics(zero, a) + 0.25 * (
+                inverse_dynamics(v + u, zero) - inverse_dynamics(v - u, zero)
+            )
+            f = f - symbolic_plant.CalcGravityGeneralizedForces(context)
         W, alpha, w0 = symbolic.DecomposeLumpedParameters(f, variables)
         for k, residual in enumerate(w0):
             if not _is_zero(residual):

@@ -1,0 +1,196 @@
+"""The active-joint regressor: Y_a theta = Ma vdot_r + Ca v_r + Ga, with and without gravity."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from pydrake import symbolic
+from pydrake.multibody.parsing import Parser
+from pydrake.multibody.plant import MultibodyPlant
+
+from drake_rbfn import FiveBar
+from drake_rbfn.dynamics import ActiveJointDynamics
+from drake_rbfn.fivebar import ACTIVE_JOINTS
+from drake_rbfn.mechanism import fivebar_urdf, scale_com_distances
+from drake_rbfn.regressor import (
+    ActiveJointRegressor,
+    RegressorColumns,
+    compile_expressions,
+    theta_of,
+)
+
+N_STATES = 120
+# Y_a theta and Ma vdot_r + Ca v_r + Ga are the same sums of O(0.1) products computed by two
+# routes (symbolic RNEA compiled to floats vs Drake's numeric mass matrix and polarised bias
+# terms): they agree to ~1e-16 absolute on O(0.1-10) N m torques. 1e-10 (the brief's bound)
+# relative to the torque leaves orders of headroom and is far below any modelling error
+# (the 10 % COM change moves the torques by > 1e-2 relative).
+IDENTITY_RTOL = 1e-10
+# in-plane gravity (the five-bar standing up) and a tilted one with a component along the
+# joint axes, which must do no work on them
+GRAVITY = {"vertical": [0.0, -9.81, 0.0], "tilted": [3.0, -8.0, -4.5]}
+
+
+def _reference_motion(rng):
+    v_r = rng.uniform(-3.0, 3.0, size=2)  # rad/s
+    vdot_r = rng.uniform(-20.0, 20.0, size=2)  # rad/s^2
+    return v_r, vdot_r
+
+
+def _check_identity(regressor, dynamics, theta, states, rng):
+    worst = 0.0
+    for s in states:
+        v_r, vdot_r = _reference_motion(rng)
+        Y = regressor(s.q, s.v, v_r, vdot_r)
+        want = dynamics.inverse_dynamics(s.q, s.v, vdot_r, v_r)
+        got = Y @ theta
+        np.testing.assert_allclose(
+            got, want, rtol=0, atol=IDENTITY_RTOL * max(1.0, np.abs(want).max())
+        )
+        worst = max(worst, float(np.abs(got - want).max()))
+    return worst
+
+
+def _gravity_model(gravity, com_scale: float = 1.0) -> ActiveJointDynamics:
+    """The five-bar's open chain with a gravity vector, as ActiveJointDynamics."""
+    plant = MultibodyPlant(time_step=0.0)
+    Parser(plant).AddModels(str(fivebar_urdf()))
+    for constraint_id in plant.GetConstraintIds():
+        plant.RemoveConstraint(constraint_id)
+    plant.mutable_gravity_field().set_gravity_vector(gravity)
+    plant.Finalize()
+    context = plant.CreateDefaultContext()
+    if com_scale != 1.0:
+        scale_com_distances(plant, context, com_scale)
+    bar = FiveBar.paper()
+    return ActiveJointDynamics(
+        plant, bar.loop_closures, ACTIVE_JOINTS, bar.passive_relative_angles, context=context
+    )
+
+
+@pytest.fixture(scope="module")
+def regressor(nominal):
+    return ActiveJointRegressor(nominal.dynamics)
+
+
+# --------------------------------------------------------------------- structure
+def test_sizes_and_names(regressor, bar, workspace_states, rng):
+    (s,) = workspace_states(1)
+    Y = regressor(s.q, s.v, *_reference_motion(rng))
+    assert Y.shape == (2, regressor.num_parameters)
+    assert len(regressor.parameter_names) == regressor.num_parameters
+    assert regressor.num_inertial == regressor.num_parameters  # no optional columns
+    # every lumped parameter is a product of a mass and another Drake parameter, or a mass
+    assert all("m_link" in name for name in regressor.parameter_names)
+    assert theta_of(bar).shape == (regressor.num_parameters,)
+
+
+def test_compile_expressions_matches_evaluate(rng):
+    x = symbolic.MakeVectorVariable(3, "x")
+    y = symbolic.MakeVectorVariable(2, "y")
+    e = np.array(
+        [
+            [x[0] * symbolic.sin(x[1]) ** 2 + 3.0, symbolic.cos(x[2]) / (2.0 + y[0] ** 2)],
+            [symbolic.tanh(y[1]) * symbolic.atan2(x[0], y[0]), symbolic.Expression(0.0)],
+            [symbolic.sqrt(1.0 + x[1] ** 2) - symbolic.exp(-y[1]) * symbolic.abs(x[2]),
+             x[0] * x[0] * symbolic.sin(x[1])],
+        ]
+    )
+    f = compile_expressions(e, [x, y])
+    for _ in range(10):
+        xv, yv = rng.uniform(-2.0, 2.0, size=3), rng.uniform(-2.0, 2.0, size=2)
+        env = dict(zip(list(x) + list(y), list(xv) + list(yv), strict=True))
+        want = np.array([[ei.Evaluate(env) for ei in row] for row in e])
+        # the same float operations in a possibly different association order: a few ulps
+        np.testing.assert_allclose(f(xv, yv), want, rtol=1e-14, atol=1e-15)
+
+
+# --------------------------------------------------------------------- the identity
+@pytest.mark.parametrize("model_name", ["bar", "nominal"])
+def test_identity_horizontal(request, regressor, workspace_states, rng, model_name):
+    model = request.getfixturevalue(model_name)
+    theta = regressor.theta_of(model)
+    worst = _check_identity(regressor, model.dynamics, theta, workspace_states(N_STATES), rng)
+    print(f"{model_name}: worst |Y theta - tau| = {worst:.1e} N m")
+
+
+def test_theta_of_nominal_differs_and_breaks_the_identity(
+    regressor, bar, nominal, workspace_states, rng
+):
+    """Makes the nominal-model check non-vacuous: the two parameter vectors are not equal."""
+    theta_true, theta_nominal = regressor.theta_of(bar), regressor.theta_of(nominal)
+    assert np.abs(theta_nominal - theta_true).max() > 1e-3
+    np.testing.assert_array_equal(theta_of(nominal), theta_nominal)
+    errors = []
+    for s in workspace_states(20):
+        v_r, vdot_r = _reference_motion(rng)
+        want = bar.dynamics.inverse_dynamics(s.q, s.v, vdot_r, v_r)
+        got = regressor(s.q, s.v, v_r, vdot_r) @ theta_nominal
+        errors.append(np.linalg.norm(got - want) / np.linalg.norm(want))
+    assert np.median(errors) > 1e-2
+
+
+@pytest.mark.parametrize("gravity_name", sorted(GRAVITY))
+@pytest.mark.parametrize("com_scale", [1.0, 0.9])
+def test_identity_with_gravity(workspace_states, rng, gravity_name, com_scale):
+    dynamics = _gravity_model(GRAVITY[gravity_name], com_scale)
+    regressor = ActiveJointRegressor(dynamics)
+    theta = regressor.theta_of(dynamics)
+    states = workspace_states(N_STATES // 2)
+    for s in states[:5]:
+        # non-vacuous: gravity loads the active joints by ~m g r ~ 0.1-1 N m
+        assert np.abs(dynamics.terms(s.q, s.v)["Ga"]).max() > 1e-2
+    _check_identity(regressor, dynamics, theta, states, rng)
+    # the gravity regressor has the proximal links' first moments too (they do work now)
+    assert regressor.num_parameters > ActiveJointRegressor(FiveBar.paper().dynamics).num_parameters
+
+
+def test_horizontal_regressor_misses_gravity(workspace_states, rng):
+    """The horizontal model's regressor cannot represent a gravity load (the test can fail)."""
+    dynamics = _gravity_model(GRAVITY["vertical"])
+    horizontal = ActiveJointRegressor(FiveBar.paper().dynamics)
+    theta = horizontal.theta_of(FiveBar.paper())
+    (s,) = workspace_states(1)
+    want = dynamics.inverse_dynamics(s.q, s.v, np.zeros(2), np.zeros(2))  # = Ga
+    got = horizontal(s.q, s.v, np.zeros(2), np.zeros(2)) @ theta  # = 0
+    assert np.abs(got - want).max() > 1e-2
+
+
+# --------------------------------------------------------------------- optional columns
+def test_friction_and_bias_columns(nominal, workspace_states, rng):
+    columns = RegressorColumns(friction=True, friction_sign_width_rad_s=0.05, bias=True)
+    regressor = ActiveJointRegressor(nominal.dynamics, columns)
+    p = regressor.num_inertial
+    assert regressor.num_parameters == p + 3 * 2
+    assert regressor.parameter_names[p:] == [
+        "coulomb_Nm[0]", "coulomb_Nm[1]", "viscous_Nms[0]", "viscous_Nms[1]",
+        "bias_Nm[0]", "bias_Nm[1]",
+    ]
+    fc, fv, d = np.array([0.3, 0.2]), np.array([0.5, 0.4]), np.array([-0.1, 0.25])
+    theta = regressor.theta_of(nominal, coulomb_Nm=fc, viscous_Nms=fv, bias_Nm=d)
+    np.testing.assert_array_equal(theta[p:], np.concatenate([fc, fv, d]))
+    for s in workspace_states(20):
+        v_r, vdot_r = _reference_motion(rng)
+        want = nominal.dynamics.inverse_dynamics(s.q, s.v, vdot_r, v_r)
+        want += fc * np.tanh(s.v / 0.05) + fv * s.v + d  # friction at the measured velocity
+        got = regressor(s.q, s.v, v_r, vdot_r) @ theta
+        np.testing.assert_allclose(got, want, rtol=0, atol=IDENTITY_RTOL * np.abs(want).max())
+
+
+@pytest.mark.parametrize("width", [0.0, -0.01, float("nan"), float("inf")])
+def test_bad_sign_width(nominal, width):
+    with pytest.raises(ValueError, match="friction_sign_width_rad_s"):
+        ActiveJointRegressor(nominal.dynamics, RegressorColumns(friction_sign_width_rad_s=width))
+
+
+# --------------------------------------------------------------------- Psidot
+def test_psi_dot_times_matches_finite_differences(bar, workspace_states, rng):
+    dyn = bar.dynamics
+    h = 1e-6  # s, central difference of Psi along q_a(t) = q_a + v t
+    for s in workspace_states(20):
+        w = rng.uniform(-3.0, 3.0, size=2)
+        fd = (dyn.psi(s.q + h * s.v).copy() - dyn.psi(s.q - h * s.v).copy()) @ w / (2 * h)
+        got = dyn.psi_dot_times(s.q, s.v, w)
+        # truncation (|v| h)^2 |Psi'''| ~ 1e-11, rounding eps |Psi| / h ~ 1e-10 (|Psi| ~ 1)
+        np.testing.assert_allclose(got, fd, rtol=0, atol=1e-7 * (1.0 + np.abs(fd).max()))
+        np.testing.assert_array_equal(got[bar.active_index], 0.0)
