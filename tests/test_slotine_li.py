@@ -1,0 +1,279 @@
+"""SlotineLiController: ports, model torque, adaptation law, projection, configuration."""
+
+from __future__ import annotations
+
+import itertools
+
+import numpy as np
+import pytest
+from pydrake.common.yaml import yaml_load_typed
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import ConstantVectorSource
+
+from drake_rbfn.systems.sliding_reference import SlidingReference
+from drake_rbfn.systems.slotine_li import SlotineLiConfig, SlotineLiController, project
+
+INPUTS = ("q", "v", "v_ref", "vdot_ref", "r")
+
+
+@pytest.fixture(scope="module")
+def controller(nominal):
+    return SlotineLiController(SlotineLiConfig(), nominal)
+
+
+def _fix_inputs(system, context, values):
+    for name in INPUTS:
+        system.GetInputPort(name).FixValue(context, values[name])
+
+
+def _inputs(state, rng):
+    return {
+        "q": state.q,
+        "v": state.v,
+        "v_ref": rng.uniform(-3.0, 3.0, size=2),
+        "vdot_ref": rng.uniform(-20.0, 20.0, size=2),
+        "r": rng.uniform(-1.0, 1.0, size=2),
+    }
+
+
+# --------------------------------------------------------------------- ports and sizes
+def test_ports_and_sizes(controller):
+    p = controller.regressor.num_parameters
+    assert p == 10  # the five-bar's lumped parameters (horizontal, no optional columns)
+    assert [controller.get_input_port(k).get_name() for k in range(5)] == list(INPUTS)
+    for name in INPUTS:
+        assert controller.GetInputPort(name).size() == 2
+    assert controller.GetOutputPort("tau").size() == 2
+    assert controller.GetOutputPort("parameters").size() == p
+    context = controller.CreateDefaultContext()
+    assert context.num_continuous_states() == p
+    # theta_hat(0) = the nominal model's parameters, inside the box
+    np.testing.assert_array_equal(
+        context.get_continuous_state_vector().CopyToVector(), controller.theta_nominal
+    )
+    assert np.all(controller.lower < controller.theta_nominal)
+    assert np.all(controller.theta_nominal < controller.upper)
+    # tau does not depend on r (no algebraic loop through PdFeedback's input)
+    assert not controller.HasDirectFeedthrough(
+        controller.GetInputPort("r").get_index(), controller.GetOutputPort("tau").get_index()
+    )
+
+
+def test_optional_columns_size_the_state(nominal):
+    config = SlotineLiConfig(friction_columns=True, bias_column=True)
+    c = SlotineLiController(config, nominal)
+    assert c.regressor.num_parameters == 10 + 3 * 2
+    assert c.CreateDefaultContext().num_continuous_states() == 16
+    # friction starts at 0 (its lower bound), bias at 0 (the box's centre)
+    np.testing.assert_array_equal(c.theta_nominal[10:], 0.0)
+    np.testing.assert_array_equal(c.lower[10:14], 0.0)
+
+
+# --------------------------------------------------------------------- fixed inputs
+def test_tau_at_nominal_parameters_is_the_nominal_model_torque(
+    controller, nominal, workspace_states, rng
+):
+    context = controller.CreateDefaultContext()
+    for s in workspace_states(20):
+        values = _inputs(s, rng)
+        _fix_inputs(controller, context, values)
+        tau = controller.GetOutputPort("tau").Eval(context)
+        want = nominal.dynamics.inverse_dynamics(s.q, s.v, values["vdot_ref"], values["v_ref"])
+        # see test_regressor (IDENTITY_RTOL)
+        np.testing.assert_allclose(tau, want, rtol=0, atol=1e-10 * np.abs(want).max())
+
+
+def test_tau_is_linear_in_the_state(controller, workspace_states, rng):
+    context = controller.CreateDefaultContext()
+    (s,) = workspace_states(1)
+    values = _inputs(s, rng)
+    _fix_inputs(controller, context, values)
+    theta = rng.uniform(0.5, 1.5, size=controller.regressor.num_parameters)
+    context.SetContinuousState(theta)
+    tau = controller.GetOutputPort("tau").Eval(context)
+    Y = controller.regressor(s.q, s.v, values["v_ref"], values["vdot_ref"])
+    np.testing.assert_allclose(tau, Y @ theta, rtol=1e-14, atol=0)
+
+
+def test_derivatives_are_minus_gamma_y_transpose_r(controller, workspace_states, rng):
+    context = controller.CreateDefaultContext()
+    for s in workspace_states(20):
+        values = _inputs(s, rng)
+        _fix_inputs(controller, context, values)
+        # inside the box, away from its boundary layer: the law unprojected
+        derivatives = controller.EvalTimeDerivatives(context).CopyToVector()
+        Y = controller.regressor(s.q, s.v, values["v_ref"], values["vdot_ref"])
+        want = -controller.gamma * (Y.T @ values["r"])
+        np.testing.assert_allclose(derivatives, want, rtol=1e-14, atol=1e-300)
+        assert np.abs(want).max() > 0  # non-vacuous
+
+
+def test_gamma_is_the_scalar_times_squared_half_widths(nominal):
+    config = SlotineLiConfig(learning_rate_per_J=3.0)
+    c = SlotineLiController(config, nominal)
+    half = 0.5 * (c.upper - c.lower)
+    np.testing.assert_allclose(c.gamma, 3.0 * half**2, rtol=1e-15)
+    explicit = list(np.arange(1.0, 11.0))
+    c2 = SlotineLiController(SlotineLiConfig(learning_rates=explicit), nominal)
+    np.testing.assert_array_equal(c2.gamma, explicit)
+
+
+def test_signals_from_sliding_reference(nominal, workspace_states, rng):
+    """The controller fed by SlidingReference: tau = Y(v_d - L e, vdot_d - L edot) theta_hat,
+    theta_hat_dot = -Gamma Y^T (edot + L e), written out from the convention."""
+    Lambda = np.array([6.0, 4.0])
+    builder = DiagramBuilder()
+    reference = builder.AddSystem(SlidingReference(Lambda=Lambda))
+    controller = builder.AddSystem(SlotineLiController(SlotineLiConfig(), nominal))
+    (s,) = workspace_states(1)
+    q_d = s.q + rng.uniform(-0.05, 0.05, size=2)
+    v_d, vdot_d = rng.uniform(-2.0, 2.0, size=2), rng.uniform(-10.0, 10.0, size=2)
+    for name, value in (("q", s.q), ("v", s.v), ("q_d", q_d), ("v_d", v_d), ("vdot_d", vdot_d)):
+        source = builder.AddSystem(ConstantVectorSource(value))
+        builder.Connect(source.get_output_port(), reference.GetInputPort(name))
+    q_src = builder.AddSystem(ConstantVectorSource(s.q))
+    v_src = builder.AddSystem(ConstantVectorSource(s.v))
+    builder.Connect(q_src.get_output_port(), controller.GetInputPort("q"))
+    builder.Connect(v_src.get_output_port(), controller.GetInputPort("v"))
+    for name in ("v_ref", "vdot_ref", "r"):
+        builder.Connect(reference.GetOutputPort(name), controller.GetInputPort(name))
+    diagram = builder.Build()
+    context = diagram.CreateDefaultContext()
+    e, edot = s.q - q_d, s.v - v_d
+    v_r, vdot_r, r = v_d - Lambda * e, vdot_d - Lambda * edot, edot + Lambda * e
+    Y = controller.regressor(s.q, s.v, v_r, vdot_r)
+    sub = controller.GetMyContextFromRoot(context)
+    # the same arithmetic in two orders: rounding only
+    np.testing.assert_allclose(
+        controller.GetOutputPort("tau").Eval(sub), Y @ controller.theta_nominal, rtol=1e-13
+    )
+    np.testing.assert_allclose(
+        diagram.EvalTimeDerivatives(context).CopyToVector(),
+        -controller.gamma * (Y.T @ r),
+        rtol=1e-12,
+    )
+
+
+# --------------------------------------------------------------------- projection
+def test_projection_blocks_outward_rates_at_the_bounds(controller):
+    lo, hi, layer = controller.lower, controller.upper, controller.layer
+    phi = np.linspace(-1.0, 1.0, lo.size) + 0.05  # mixed signs, none zero
+    for theta in (lo, hi, lo - layer, hi + layer):
+        rate = project(theta, phi, lo, hi, layer)
+        outward = (phi > 0) & (theta >= hi) | (phi < 0) & (theta <= lo)
+        np.testing.assert_array_equal(rate[outward], 0.0)
+    # inward components and the interior pass unchanged
+    np.testing.assert_array_equal(project(hi, -np.abs(phi), lo, hi, layer), -np.abs(phi))
+    np.testing.assert_array_equal(project(0.5 * (lo + hi), phi, lo, hi, layer), phi)
+    # half-way through the layer: smoothstep(1/2) = 1/2 (hi - layer / 2 is rounded: the
+    # fraction (hi - theta) / layer is 1/2 to ~1e-15 for theta ~ 1e2 layer)
+    np.testing.assert_allclose(
+        project(hi - 0.5 * layer, np.abs(phi), lo, hi, layer), 0.5 * np.abs(phi), rtol=1e-12
+    )
+
+
+def test_projection_is_continuous_in_theta(controller):
+    lo, hi, layer = controller.lower, controller.upper, controller.layer
+    phi = np.ones(lo.size)
+    thetas = hi[None, :] - np.linspace(-0.2, 1.5, 2001)[:, None] * layer[None, :]
+    rates = np.array([project(t, phi, lo, hi, layer) for t in thetas])
+    # smoothstep has slope <= 1.5 per layer: steps of 1.7/2000 layers change s by <= 1.3e-3
+    assert np.abs(np.diff(rates, axis=0)).max() <= 1.5 * 1.7 / 2000 + 1e-15
+
+
+def test_projection_holds_the_box_under_adversarial_inputs(nominal, workspace_states, rng):
+    """A large constant r drives every parameter towards a bound for a long time."""
+    c = SlotineLiController(SlotineLiConfig(learning_rate_per_J=1e3), nominal)
+    (s,) = workspace_states(1)
+    for r in ([5.0, -5.0], [-5.0, -5.0]):
+        context = c.CreateDefaultContext()
+        values = _inputs(s, rng)
+        values["r"] = np.array(r)
+        _fix_inputs(c, context, values)
+        Y = c.regressor(s.q, s.v, values["v_ref"], values["vdot_ref"])
+        simulator = Simulator(c, context)
+        simulator.get_mutable_integrator().set_target_accuracy(1e-8)
+        simulator.AdvanceTo(5.0)
+        theta = context.get_continuous_state_vector().CopyToVector()
+        # the parameters the law pushes (Y^T r != 0) reached their layer (non-vacuous) ...
+        pushed = np.abs(Y.T @ values["r"]) > 1e-9
+        assert pushed.sum() >= 4
+        near = (theta >= c.upper - c.layer) | (theta <= c.lower + c.layer)
+        assert np.all(near[pushed]), theta
+        # ... and none left the box: smoothstep stops them at the bound with zero slope, so
+        # they approach it only asymptotically (the integrator's error is ~1e-8 of a width)
+        width = c.upper - c.lower
+        assert np.all(theta <= c.upper + 1e-6 * width) and np.all(theta >= c.lower - 1e-6 * width)
+
+
+def test_mass_matrix_positive_definite_over_the_box(nominal, workspace_states):
+    """Ma is linear in theta: positive definite at the box's corners means inside it too."""
+    c = SlotineLiController(SlotineLiConfig(), nominal)
+    p = c.regressor.num_parameters
+    corners = np.array(list(itertools.product((0, 1), repeat=p)), dtype=float)
+    thetas = c.lower + corners * (c.upper - c.lower)
+    basis = np.eye(p)
+    worst = np.inf
+    for s in workspace_states(20):
+        Ma_k = np.array([c.mass_matrix_at(s.q, b) for b in basis])  # p x 2 x 2
+        np.testing.assert_allclose(
+            np.tensordot(c.theta_nominal, Ma_k, axes=1),
+            nominal.dynamics.mass_matrix(s.q), rtol=1e-12, atol=0,
+        )
+        Ma = np.tensordot(thetas, Ma_k, axes=1)
+        Ma = 0.5 * (Ma + np.swapaxes(Ma, 1, 2))
+        worst = min(worst, np.linalg.eigvalsh(Ma)[:, 0].min())
+    print(f"smallest eigenvalue of Ma over the box corners: {worst:.3e} kg m^2")
+    # measured 3.3e-3 kg m^2 (the nominal model's is ~1.4e-2); a 30 % box goes indefinite
+    assert worst > 0
+
+
+def test_true_parameters_inside_the_shrunk_box(controller, bar):
+    """The Lyapunov argument with projection needs theta inside the box minus its layer."""
+    theta = controller.regressor.theta_of(bar)
+    assert np.all(theta >= controller.lower + controller.layer)
+    assert np.all(theta <= controller.upper - controller.layer)
+    assert np.abs(theta - controller.theta_nominal).max() > 1e-3  # the models differ
+
+
+# --------------------------------------------------------------------- configuration
+@pytest.mark.parametrize(
+    "field, value",
+    [
+        ("learning_rate_per_J", -1.0),
+        ("learning_rate_per_J", float("nan")),
+        ("learning_rates", [1.0, -2.0]),
+        ("projection_relative_width", 1.0),
+        ("projection_relative_width", 0.0),
+        ("projection_zero_half_width", 0.0),
+        ("projection_boundary_layer", 1.5),
+        ("coulomb_max_Nm", -0.1),
+        ("viscous_max_Nms", 0.0),
+        ("bias_max_Nm", float("inf")),
+        ("friction_sign_width_rad_s", 0.0),
+    ],
+)
+def test_bad_configuration_names_the_field(nominal, field, value):
+    config = SlotineLiConfig(**{field: value})
+    with pytest.raises(ValueError, match=f"SlotineLiConfig {field} = ") as info:
+        SlotineLiController(config, nominal)
+    assert "\n" not in str(info.value)
+
+
+def test_learning_rates_of_the_wrong_length(nominal):
+    with pytest.raises(ValueError, match="learning_rates .* 10 values"):
+        SlotineLiController(SlotineLiConfig(learning_rates=[1.0, 2.0]), nominal)
+
+
+def test_yaml_loads_and_rejects_unknown_fields():
+    config = yaml_load_typed(
+        schema=SlotineLiConfig,
+        data="learning_rate_per_J: 2.5\nfriction_columns: true\n",
+        defaults=SlotineLiConfig(),
+    )
+    assert config.learning_rate_per_J == 2.5 and config.friction_columns
+    with pytest.raises(RuntimeError, match="learning_rate_per_s"):
+        yaml_load_typed(
+            schema=SlotineLiConfig, data="learning_rate_per_s: 2.5\n", defaults=SlotineLiConfig()
+        )
