@@ -10,7 +10,9 @@
     torque --> plant.actuation;  JointFriction + StepDisturbance --> plant.applied_generalized_force
 
 The computed-torque controller uses only NominalDynamics (with v_ref = v); the proposed
-controllers add the RBFN bank and the PD term (eq 16). Loggers sample at the plant rate.
+controllers add the RBFN bank and the PD term (eq 16). Slotine-Li (``slotine_li``) replaces
+NominalDynamics by SlotineLiController (``tau_model = Y_a theta_hat``, parameters logged as
+``adaptive_parameters``) beside the PD term. Loggers sample at the plant rate.
 """
 
 from __future__ import annotations
@@ -30,6 +32,7 @@ from .systems.nominal_dynamics import NominalDynamics
 from .systems.pd_feedback import PdFeedback
 from .systems.rbfn_bank import RbfnBank
 from .systems.sliding_reference import SlidingReference
+from .systems.slotine_li import SlotineLiController
 from .systems.trajectory_source import TrajectorySource
 from .trajectories import CirclePath, LinearPath, check_path
 
@@ -125,14 +128,25 @@ def build_diagram(
     builder.Connect(q_port, reference.GetInputPort("q"))
     builder.Connect(v_port, reference.GetInputPort("v"))
 
-    nominal = add("nominal_dynamics", NominalDynamics(nominal_model))
-    builder.Connect(q_port, nominal.GetInputPort("q"))
-    builder.Connect(v_port, nominal.GetInputPort("v"))
-    builder.Connect(reference.GetOutputPort("v_ref"), nominal.GetInputPort("v_ref"))
-    builder.Connect(reference.GetOutputPort("vdot_ref"), nominal.GetInputPort("vdot_ref"))
-
-    torque_parts = {"tau_nominal": nominal.GetOutputPort("tau")}
-    if c.kind != "ctc":
+    if c.kind == "slotine_li":
+        # Slotine-Li: the adaptive model torque Y_a theta_hat replaces NominalDynamics
+        adaptive = add("slotine_li", SlotineLiController(c.slotine_li, nominal_model))
+        pd = add("pd_feedback", PdFeedback(K=c.K))
+        builder.Connect(q_port, adaptive.GetInputPort("q"))
+        builder.Connect(v_port, adaptive.GetInputPort("v"))
+        for name in ("v_ref", "vdot_ref", "r"):
+            builder.Connect(reference.GetOutputPort(name), adaptive.GetInputPort(name))
+        builder.Connect(reference.GetOutputPort("r"), pd.GetInputPort("r"))
+        torque_parts = {"tau_model": adaptive.GetOutputPort("tau"),
+                        "tau_pd": pd.GetOutputPort("tau")}
+    else:
+        nominal = add("nominal_dynamics", NominalDynamics(nominal_model))
+        builder.Connect(q_port, nominal.GetInputPort("q"))
+        builder.Connect(v_port, nominal.GetInputPort("v"))
+        builder.Connect(reference.GetOutputPort("v_ref"), nominal.GetInputPort("v_ref"))
+        builder.Connect(reference.GetOutputPort("vdot_ref"), nominal.GetInputPort("vdot_ref"))
+        torque_parts = {"tau_nominal": nominal.GetOutputPort("tau")}
+    if c.kind in ("rbfn_weights", "rbfn_full"):
         rbfn_config = dataclasses.replace(
             c.rbfn, tune_centres_and_sigmas=(c.kind == "rbfn_full")
         )
@@ -163,8 +177,11 @@ def build_diagram(
     log("tau", torque.get_output_port(), h)
     for name, port in torque_parts.items():
         log(name, port, h)
-    if c.kind != "ctc":
+    if c.kind in ("rbfn_weights", "rbfn_full"):
         log("rbfn_parameters", systems["rbfn_bank"].GetOutputPort("parameters"),
+            s.parameter_log_period_s)
+    if c.kind == "slotine_li":
+        log("adaptive_parameters", systems["slotine_li"].GetOutputPort("parameters"),
             s.parameter_log_period_s)
 
     if meshcat is not None:

@@ -24,9 +24,10 @@ from pydrake.systems.analysis import SimulatorConfig
 
 from .plants import PLANT_KINDS, DisturbanceConfig, FrictionConfig
 from .systems.rbfn_bank import RbfnConfig
+from .systems.slotine_li import SlotineLiConfig
 
 TRAJECTORY_KINDS = ("linear", "circle")
-CONTROLLER_KINDS = ("ctc", "rbfn_weights", "rbfn_full")
+CONTROLLER_KINDS = ("ctc", "rbfn_weights", "rbfn_full", "slotine_li")
 PAPER_CASES = (
     "linear_ctc",
     "linear_weights",
@@ -57,13 +58,14 @@ class TrajectoryConfig:
 class ControllerConfig:
     """Which controller and its gains (per active joint)."""
 
-    kind: str = "rbfn_full"  # "ctc", "rbfn_weights" or "rbfn_full"
+    kind: str = "rbfn_full"  # "ctc", "rbfn_weights", "rbfn_full" or "slotine_li"
     nominal_com_scale: float = 0.9  # nominal model: every COM distance x this factor
     Kp: list[float] = field(default_factory=lambda: [7000.0, 7000.0])  # 1/s^2, CTC (eq 57)
     Kv: list[float] = field(default_factory=lambda: [300.0, 300.0])  # 1/s, CTC (eq 57)
     Lambda: list[float] = field(default_factory=lambda: [6.0, 6.0])  # 1/s, r = edot + Lambda e
     K: list[float] = field(default_factory=lambda: [15.0, 15.0])  # N m s/rad, tau_PD = -K r
     rbfn: RbfnConfig = field(default_factory=RbfnConfig)
+    slotine_li: SlotineLiConfig = field(default_factory=SlotineLiConfig)  # kind slotine_li
 
 
 @dataclass
@@ -207,8 +209,10 @@ def validate_scenario(s: Scenario) -> None:
         _positive(getattr(c, name), f"controller.{name}")
         if len(getattr(c, name)) != 2:
             raise ValueError(f"controller.{name} = {getattr(c, name)!r}: expected 2 values")
-    if c.kind != "ctc":
+    if c.kind in ("rbfn_weights", "rbfn_full"):
         c.rbfn.validate(2)
+    if c.kind == "slotine_li":
+        c.slotine_li.validate()
     p = s.plant
     _positive(p.time_step_s, "plant.time_step_s")
     _positive(p.com_scale, "plant.com_scale")

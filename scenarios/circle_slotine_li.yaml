@@ -1,0 +1,22 @@
+# Circular path of Le & Kang 2014 (as circle_full) with the Slotine-Li adaptive controller:
+# tau = Y_a(q, v, v_r, vdot_r) theta_hat - K r, the regressor derived from the mechanism.
+trajectory:
+  kind: circle
+  center_m: [0.066, 0.16]     # m
+  radius_m: 0.05              # m
+  angular_rate_rad_s: 3.141592653589793  # rad/s: 5 laps in 10 s
+  phase_rad: 1.5707963267948966          # p_d(0) at the top of the circle
+initial_point_m: [0.071, 0.215]  # m, A0, at rest
+duration_s: 10.0
+controller:
+  kind: slotine_li
+  Lambda: [6.0, 6.0]          # 1/s, the paper's (as circle_full)
+  K: [15.0, 15.0]             # N m s/rad, the paper's (as circle_full)
+  slotine_li:
+    learning_rate_per_J: 10.0       # 1/J, Gamma = this x diag(box half-width^2)
+    friction_columns: true          # Coulomb tanh(v / eps) and viscous v per joint
+    friction_sign_width_rad_s: 0.02 # rad/s, as the plant's friction model
+    bias_column: true               # constant torque per joint (the step disturbance)
+    coulomb_max_Nm: 1.0             # N m
+    viscous_max_Nms: 5.0            # N m s/rad
+    bias_max_Nm: 2.0                # N m

@@ -1,0 +1,21 @@
+# Linear path of Le & Kang 2014 (as linear_full) with the Slotine-Li adaptive controller:
+# tau = Y_a(q, v, v_r, vdot_r) theta_hat - K r, the regressor derived from the mechanism.
+trajectory:
+  kind: linear
+  start_m: [0.04, 0.2]        # m
+  end_m: [0.088, 0.136]       # m
+  travel_time_s: 8.0          # s, quintic time scaling
+initial_point_m: [0.039, 0.201]  # m, at rest (SCENARIO.md: the printed 0.251 read as a typo)
+duration_s: 8.0
+controller:
+  kind: slotine_li
+  Lambda: [6.0, 6.0]          # 1/s, the paper's (as linear_full)
+  K: [15.0, 15.0]             # N m s/rad, the paper's (as linear_full)
+  slotine_li:
+    learning_rate_per_J: 10.0       # 1/J, Gamma = this x diag(box half-width^2)
+    friction_columns: true          # Coulomb tanh(v / eps) and viscous v per joint
+    friction_sign_width_rad_s: 0.02 # rad/s, as the plant's friction model
+    bias_column: true               # constant torque per joint (the step disturbance)
+    coulomb_max_Nm: 1.0             # N m
+    viscous_max_Nms: 5.0            # N m s/rad
+    bias_max_Nm: 2.0                # N m
