@@ -277,3 +277,117 @@ def test_yaml_loads_and_rejects_unknown_fields():
         yaml_load_typed(
             schema=SlotineLiConfig, data="learning_rate_per_s: 2.5\n", defaults=SlotineLiConfig()
         )
+
+
+# --------------------------------------------------------------------- closed loop
+def _exact_model_run(*, duration_s, log_period_s, learning_rate_per_J, accuracy):
+    """Slotine-Li on the reduced plant: no friction, no disturbance, from rest on the circle."""
+    import math
+
+    from pydrake.systems.analysis import ApplySimulatorConfig
+
+    from drake_rbfn.diagram import build_diagram
+    from drake_rbfn.scenario import load_scenario
+
+    s = load_scenario("circle_slotine_li")
+    s.duration_s = duration_s
+    s.metric_window_start_s = 0.0
+    t = s.trajectory
+    # p_d(0) at rest: a velocity error only (r(0) = -v_d(0), e(0) = 0)
+    s.initial_point_m = [t.center_m[0] + t.radius_m * math.cos(t.phase_rad),
+                         t.center_m[1] + t.radius_m * math.sin(t.phase_rad)]
+    s.plant.kind = "reduced"
+    s.plant.friction.coulomb_Nm = 0.0
+    s.plant.friction.viscous_Nms = 0.0
+    s.plant.disturbance.magnitude_Nm = [0.0, 0.0]
+    s.controller.nominal_com_scale = 1.0  # theta_hat(0) = theta_true
+    c = s.controller.slotine_li
+    c.friction_columns, c.bias_column = False, False
+    c.learning_rate_per_J = learning_rate_per_J
+    s.log_period_s = s.parameter_log_period_s = log_period_s
+    s.simulator.accuracy = accuracy
+    s.simulator.max_step_size = log_period_s
+    handles = build_diagram(s)
+    simulator = Simulator(handles.diagram)
+    ApplySimulatorConfig(s.simulator, simulator)
+    handles.set_initial_state(simulator.get_mutable_context())
+    simulator.AdvanceTo(s.duration_s)
+    context = simulator.get_context()
+
+    def log(name):
+        data = handles.loggers[name].FindLog(context)
+        times, index = np.unique(data.sample_times(), return_index=True)
+        return times, data.data().T[index]
+
+    t, x = log("state")
+    n = handles.true_model.num_positions
+    active = handles.plant.active_index
+    return {
+        "handles": handles,
+        "t": t,
+        "q": x[:, active],
+        "v": x[:, n + active],
+        "q_d": log("q_d")[1],
+        "v_d": log("v_d")[1],
+        "p_d": log("p_d")[1],
+        "theta": log("adaptive_parameters")[1],
+    }
+
+
+def _tracking_error_m(run):
+    model = run["handles"].true_model
+    p = np.array([model.forward_kinematics(q) for q in run["q"]])
+    return np.linalg.norm(p - run["p_d"], axis=1)
+
+
+def test_exact_model_tracks_to_a_micrometre():
+    # accuracy 1e-5 and 1e-7 give the same late error to 3e-10 m (measured)
+    run = _exact_model_run(
+        duration_s=1.5, log_period_s=1e-3, learning_rate_per_J=10.0, accuracy=1e-5
+    )
+    error = _tracking_error_m(run)
+    late = run["t"] >= 1.0
+    print(f"exact model: max error {error.max():.2e} m, after 1 s {error[late].max():.2e} m")
+    assert error.max() > 1e-4  # the start at rest is a real transient
+    # r decays at ~K / lambda(Ma) ~ 300-700 1/s, e then at Lambda = 6 1/s: the ~1 mm peak
+    # is down by e^-6 ~ 2.5e-3 after 1 s; the brief's bound 1e-6 m
+    assert error[late].max() < 1e-6
+
+
+def test_lyapunov_function_decreases_by_the_dissipated_power():
+    """V(T) - V(0) = -int r^T K r dt with an exact parametrisation and no disturbance."""
+    lr = 1e3  # 1/J: fast adaptation, so the parameter term of V is not negligible
+    run = _exact_model_run(
+        duration_s=0.2, log_period_s=1e-4, learning_rate_per_J=lr, accuracy=1e-6
+    )
+    handles = run["handles"]
+    s = handles.scenario
+    Lambda, K = np.array(s.controller.Lambda), np.array(s.controller.K)
+    r = (run["v"] - run["v_d"]) + Lambda * (run["q"] - run["q_d"])
+    controller = handles.systems["slotine_li"]
+    theta_true = controller.regressor.theta_of(handles.true_model)
+    theta_tilde = run["theta"] - theta_true
+    kinetic = np.array(
+        [0.5 * rk @ handles.true_model.dynamics.mass_matrix(qk) @ rk
+         for qk, rk in zip(run["q"], r, strict=True)]
+    )
+    parameter = 0.5 * np.sum(theta_tilde**2 / controller.gamma, axis=1)
+    V = kinetic + parameter
+    power = np.sum(K * r * r, axis=1)
+    t = run["t"]
+    h = t[1] - t[0]
+    assert (len(t) - 1) % 2 == 0 and np.allclose(np.diff(t), h, rtol=1e-9, atol=0)
+    dissipated = h / 3 * (power[0] + power[-1] + 4 * power[1:-1:2].sum() + 2 * power[2:-1:2].sum())
+    change = V[-1] - V[0]
+    print(f"V(0) = {V[0]:.6e} J, V(T) - V(0) = {change:.6e} J, -int r'Kr = {-dissipated:.6e} J, "
+          f"parameter term at T {parameter[-1]:.3e} J (max {parameter.max():.3e} J)")
+    # non-vacuous: the transient dissipates most of V(0), and adaptation stores a part of it
+    assert -change > 0.5 * V[0]
+    # Simpson on 1e-4 s samples of a signal decaying with a time constant >= ~1.5 ms:
+    # (h / tau)^4 / 180 ~ 1e-7 relative. Measured: |V(T) - V(0) + int| = 3.5e-8 J
+    # (1.2e-6 V(0)), the same at integrator accuracies 1e-6 and 1e-8; 1e-5 V(0) leaves ~8x.
+    tolerance = 1e-5 * V[0]
+    # the parameter term is well above the tolerance: a wrong sign of the law (which would
+    # add 2 theta_tilde^T Gamma^-1 theta_hat_dot to Vdot) or a wrong Gamma in V shows up
+    assert parameter[-1] > 5 * tolerance
+    np.testing.assert_allclose(change, -dissipated, rtol=0, atol=tolerance)
