@@ -391,3 +391,40 @@ def test_lyapunov_function_decreases_by_the_dissipated_power():
     # add 2 theta_tilde^T Gamma^-1 theta_hat_dot to Vdot) or a wrong Gamma in V shows up
     assert parameter[-1] > 5 * tolerance
     np.testing.assert_allclose(change, -dissipated, rtol=0, atol=tolerance)
+
+
+# --------------------------------------------------------------------- scenario and diagram
+def test_scenarios_load_and_wire_the_controller():
+    from drake_rbfn.diagram import build_diagram
+    from drake_rbfn.scenario import load_scenario
+
+    for name in ("circle_slotine_li", "linear_slotine_li"):
+        s = load_scenario(name)
+        assert s.controller.kind == "slotine_li"
+        assert s.controller.slotine_li.friction_columns and s.controller.slotine_li.bias_column
+    handles = build_diagram(s)
+    assert "slotine_li" in handles.systems and "pd_feedback" in handles.systems
+    assert "nominal_dynamics" not in handles.systems and "rbfn_bank" not in handles.systems
+    for logger in ("adaptive_parameters", "tau_model", "tau_pd"):
+        assert logger in handles.loggers
+    controller = handles.systems["slotine_li"]
+    assert controller.GetOutputPort("parameters").size() == 16  # 10 inertial + 2 x 3 optional
+    # theta_hat(0) from the mismatched nominal model (COM x 0.9), not the true one
+    np.testing.assert_array_equal(
+        controller.theta_nominal, controller.regressor.theta_of(handles.nominal_model)
+    )
+    assert handles.nominal_model.com_scale == 0.9
+
+
+def test_scenario_rejects_a_bad_slotine_li_field(tmp_path):
+    from drake_rbfn.scenario import load_scenario
+
+    path = tmp_path / "bad.yaml"
+    path.write_text("controller:\n  kind: slotine_li\n  slotine_li:\n"
+                    "    projection_relative_width: 2.0\n")
+    with pytest.raises(ValueError, match="SlotineLiConfig projection_relative_width = 2.0"):
+        load_scenario(path)
+    path.write_text("controller:\n  kind: slotine_li\n  slotine_li:\n    learning_rate: 2.0\n")
+    with pytest.raises(ValueError, match="learning_rate") as info:
+        load_scenario(path)
+    assert "\n" not in str(info.value)
