@@ -12,7 +12,12 @@ controller:
   Lambda: [6.0, 6.0]          # 1/s, the paper's (as linear_full)
   K: [15.0, 15.0]             # N m s/rad, the paper's (as linear_full)
   slotine_li:
-    learning_rate_per_J: 10.0       # 1/J, Gamma = this x diag(box half-width^2)
+    # 1/J, Gamma = this x diag(box half-width^2). Study on the SAP plant (window RMS e_X, e_Y):
+    # circle 0 / 1 / 10 / 100 / 1000 -> 2.85,2.66 / 0.79,0.76 / 0.17,0.21 / 0.048,0.095 /
+    # 0.048,0.067 mm; linear -> 0.71,0.47 / 0.47,0.29 / 0.18,0.07 / 0.030,0.010 / 0.007,0.007 mm.
+    # 1000 doubles the run time (stiffer adaptation) and 1e4 did not finish the circle in
+    # 10 min; 100 is the compromise.
+    learning_rate_per_J: 100.0
     friction_columns: true          # Coulomb tanh(v / eps) and viscous v per joint
     friction_sign_width_rad_s: 0.02 # rad/s, as the plant's friction model
     bias_column: true               # constant torque per joint (the step disturbance)
