@@ -297,26 +297,48 @@ class ActiveJointRegressor:
         self.parameter_names = names
         self.num_parameters = len(names)
         self._eps = float(self.columns.friction_sign_width_rad_s)
+        self._state_key = None
+        self._state_value = None
 
     def __call__(self, q_a, v_a, v_r, vdot_r) -> np.ndarray:
         """Y_a (Na x p) at the state (q_a, v_a) for the reference motion (v_r, vdot_r)."""
-        dyn = self.dynamics
-        psi = dyn.psi(q_a)
-        q_O = dyn.set_positions(q_a)
+        psi, q_O, v_O, psi_dot, Y = self._state_terms(q_a, v_a)
         v_r = np.asarray(v_r, dtype=float)
-        v_O = psi @ np.asarray(v_a, dtype=float)
         a_O = psi @ np.asarray(vdot_r, dtype=float)
-        a_O += dyn.psi_dot_times(q_a, v_a, v_r)
-        Y = psi.T @ self.open_chain(q_O, v_O, a_O, psi @ v_r)
-        if not (self.columns.friction or self.columns.bias):
-            return Y
-        blocks = [Y]
+        a_O += psi_dot @ v_r
+        Y[:, : self.num_inertial] = psi.T @ self.open_chain(q_O, v_O, a_O, psi @ v_r)
+        return Y.copy()
+
+    def _state_terms(self, q_a, v_a):
+        """(Psi, q_O, v_O, Psidot as a matrix, Y with its (q, v)-only columns filled).
+
+        They depend on the state alone (kinematics, no parameters), so they are kept for
+        repeated calls at one state: the integrator's stages between two steps of a discrete
+        plant see the same (q, v) and new (v_r, vdot_r).
+        """
+        q_a = np.asarray(q_a, dtype=float)
+        v_a = np.asarray(v_a, dtype=float)
+        key = q_a.tobytes() + v_a.tobytes()
+        if self._state_key == key:
+            return self._state_value
+        dyn = self.dynamics
+        psi = dyn.psi(q_a).copy()
+        q_O = dyn.set_positions(q_a)
+        # Psidot(v) is linear in its argument: one column per active direction
+        psi_dot = np.column_stack(
+            [dyn.psi_dot_times(q_a, v_a, e) for e in np.eye(self.num_active)]
+        )
+        Y = np.zeros((self.num_active, self.num_parameters))
+        na, k = self.num_active, self.num_inertial
         if self.columns.friction:
-            v_a = np.asarray(v_a, dtype=float)
-            blocks += [np.diag(np.tanh(v_a / self._eps)), np.diag(v_a)]
+            Y[:, k : k + na] = np.diag(np.tanh(v_a / self._eps))
+            Y[:, k + na : k + 2 * na] = np.diag(v_a)
+            k += 2 * na
         if self.columns.bias:
-            blocks.append(np.eye(self.num_active))
-        return np.hstack(blocks)
+            Y[:, k : k + na] = np.eye(na)
+        self._state_key = key
+        self._state_value = (psi, q_O, psi @ v_a, psi_dot, Y)
+        return self._state_value
 
     def theta_of(
         self,
