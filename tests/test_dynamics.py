@@ -280,7 +280,7 @@ def test_relative_frame_terms_equal_the_two_point_differences(bar, workspace_sta
             dyn._closed_constraint_jacobian(context), dyn.constraint_jacobian(), rtol=0, atol=1e-15
         )
         v_O = psi @ s.v
-        _, shortcut = dyn._bias_terms(context, v_O)
+        shortcut = dyn._constraint_bias(context, v_O)
         a_P, a_Q = (
             plant.CalcBiasTranslationalAcceleration(
                 context, JacobianWrtVariable.kV, frame, p, world, world

@@ -92,6 +92,9 @@ def _cmd_simulate(args) -> int:
     if result.rbfn_parameters is not None:
         series["rbfn_t"] = result.rbfn_t
         series["rbfn_parameters"] = result.rbfn_parameters
+    if result.theta_hat is not None:
+        series["theta_t"] = result.theta_t
+        series["theta_hat"] = result.theta_hat
     np.savez_compressed(args.out / f"{scenario.name}_timeseries.npz", **series)
     metrics = {**result.metrics, "simulator_stats": result.stats, "scenario": scenario.name}
     (args.out / f"{scenario.name}_metrics.json").write_text(json.dumps(metrics, indent=2) + "\n")

@@ -30,10 +30,12 @@ class SimulationResult:
     p: np.ndarray  # (N, 2) m, end-effector
     p_d: np.ndarray  # (N, 2) m
     tau: np.ndarray  # (N, Na) N m, total actuation
-    tau_parts: dict  # name -> (N, Na) N m: tau_nominal, tau_rbfn, tau_pd
+    tau_parts: dict  # name -> (N, Na) N m: tau_nominal, tau_rbfn, tau_model, tau_pd
     loop_closure_error_m: np.ndarray  # (N,)
     rbfn_t: np.ndarray | None = None  # (M,) s, parameter samples
     rbfn_parameters: np.ndarray | None = None  # (M, size) the RbfnBank state
+    theta_t: np.ndarray | None = None  # (M,) s, Slotine-Li parameter samples
+    theta_hat: np.ndarray | None = None  # (M, p) the SlotineLiController state
     metrics: dict = field(default_factory=dict)
     stats: dict = field(default_factory=dict)
 
@@ -66,8 +68,11 @@ class SimulationResult:
     def adapted_parameters(self) -> dict[str, tuple[np.ndarray, np.ndarray]]:
         """The controller's adapted parameters over time: ``{name: (t (M,), values (M, ...))}``.
 
-        RBFN banks give ``W``, ``c`` and ``sigma``; a controller without adaptation none.
+        RBFN banks give ``W``, ``c`` and ``sigma``, Slotine-Li ``theta_hat``; a controller
+        without adaptation none.
         """
+        if self.theta_hat is not None:
+            return {"theta_hat": (self.theta_t, self.theta_hat)}
         if self.rbfn_parameters is None:
             return {}
         W, c, sigma = self.rbfn_arrays()
@@ -192,7 +197,7 @@ def run(
     tau = _aligned(log("tau"), t)
     parts = {
         name: _aligned(log(name), t)
-        for name in ("tau_nominal", "tau_rbfn", "tau_pd")
+        for name in ("tau_nominal", "tau_rbfn", "tau_model", "tau_pd")
         if name in handles.loggers
     }
     p = np.array([model.end_effector(qk) for qk in q])
@@ -216,6 +221,10 @@ def run(
         rlog = log("rbfn_parameters")
         result.rbfn_t = rlog.sample_times()
         result.rbfn_parameters = rlog.data().T
+    if "adaptive_parameters" in handles.loggers:
+        alog = log("adaptive_parameters")
+        result.theta_t = alog.sample_times()
+        result.theta_hat = alog.data().T
     integrator = simulator.get_integrator()
     result.stats = {
         "steps": int(simulator.get_num_steps_taken()),
