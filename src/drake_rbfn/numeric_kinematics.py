@@ -1,0 +1,486 @@
+"""Kinematics of any closed-chain mechanism from its open-chain MultibodyPlant, by Newton.
+
+The mechanism is its spanning tree (the plant, constraints removed) plus loop closures
+``H(q) = p_P(q) - p_Q(q) = 0`` (ball constraints: point P of body A on point Q of body B, three
+rows each). The generalized positions ``q`` split into active ``q_a`` (the actuated joints, in
+the description's order) and passive ``q_p``; the velocities ``v`` likewise into ``v_a`` and
+``v_p``. Position and velocity indices are kept apart (``active_positions`` /
+``active_velocities``, ...) and every Newton step is taken in velocity coordinates and mapped
+to positions with ``MultibodyPlant.MapVelocityToQDot``, so joints with ``qdot != v`` work too.
+
+* forward kinematics: given ``q_a``, solve ``H(q) = 0`` for ``q_p`` (Newton, rank-aware
+  pseudo-inverse of ``J_p = dH/dv_p``: a planar loop closed by a ball constraint has a zero z
+  row, a hinge made of two ball constraints a redundant one), continuing from the previous
+  solution (and in small steps of ``q_a`` when it jumps) so the assembly mode is kept;
+* inverse kinematics: given task coordinates ``x``, solve ``[H(q); x(q) - x] = 0`` for all
+  joints, by continuation along a straight task-space line from the reference configuration
+  (the working mode) or a given guess;
+* ``velocity_map`` ``Psi = dv/dv_a`` (``v_p = -J_p^+ J_a v_a``), the task Jacobian
+  ``J_x = J_task Psi`` (``xdot = J_x v_a``) and its rate term ``Jdot_x v_a``
+  (``xddot = J_x vdot_a + Jdot_x v_a``);
+* singularity measures in [0, 1] (1 = isotropic, 0 = singular):
+
+  - type II (parallel): the inverse condition number ``s_min / s_max`` of ``J_p = dH/dv_p``.
+    It vanishes where the passive joints cannot be solved for (an uncontrollable motion with
+    the actuators locked);
+  - type I (serial): the inverse condition number of the inverse-kinematics Jacobian
+    ``K = [dH/dv; dx/dv]`` (all joints). It vanishes where a closed-chain motion leaves the task
+    coordinates unchanged (a leg stretched or folded).
+
+  On the five-bar (see :mod:`drake_rbfn.kinematics`): ``J_p = [l12 n1, -l22 n2]`` with
+  ``n_i`` the normals of the distal links, so with ``l12 = l22`` the type II measure is
+  ``tan(delta / 2)`` with ``delta`` the distal links' angle folded into [0, pi/2], and the
+  closed form's margin is ``|sin(theta_p1 - theta_p2)| = 2 m / (1 + m^2)`` for measure ``m``
+  (``~ 2 m`` near the singularity). ``K`` is block-diagonal in the two serial chains, so
+  ``|det K| = l11 l12 |sin p1| l21 l22 |sin p2|``: the type I measure vanishes exactly where
+  a margin ``|sin p_i|`` does, and is proportional to the smaller one near it. The measures
+  mix units where the coordinates do (rad and m), so the margins that bound them are given
+  per mechanism (its description).
+
+Task coordinates are named ``x``, ``y``, ``z`` (the world position of the task point, m) and
+``phi`` (the task body's rotation about world z, rad: for planar mechanisms in the xy plane,
+``phidot = w_z``).
+
+Errors are one-line ``ValueError``\\s naming the value: an unreachable point, a start at a
+singularity, an assembly Newton cannot close.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from pydrake.multibody.plant import MultibodyPlant
+from pydrake.multibody.tree import JacobianWrtVariable
+
+from .mechanism import LoopClosure
+
+TASK_COORDINATES = {("x", "y"), ("x", "y", "phi"), ("x", "y", "z")}
+_AXES = {"x": 0, "y": 1, "z": 2}
+
+
+@dataclass(frozen=True)
+class TaskSpec:
+    """The controlled point: ``point_m`` fixed in ``body``, and which coordinates are tracked."""
+
+    body: str
+    point_m: tuple[float, float, float]
+    coordinates: tuple[str, ...]
+
+
+@dataclass(frozen=True)
+class SingularityMeasure:
+    """Inverse condition numbers (1 = far from a singularity, 0 = at one)."""
+
+    type1: float  # of the inverse-kinematics Jacobian [dH/dv; dx/dv]
+    type2: float  # of dH/dv_p
+
+    @property
+    def minimum(self) -> float:
+        return min(self.type1, self.type2)
+
+
+def _pinv(A: np.ndarray, rcond: float = 1e-10) -> np.ndarray:
+    """Pseudo-inverse ignoring singular values below ``rcond`` x the largest (redundant rows)."""
+    return np.linalg.pinv(A, rcond=rcond)
+
+
+def _inverse_condition(A: np.ndarray, rank: int) -> float:
+    """s_rank / s_1: the smallest of the ``rank`` expected singular values over the largest."""
+    s = np.linalg.svd(A, compute_uv=False)
+    if len(s) < rank or s[0] == 0.0:
+        return 0.0
+    return float(s[rank - 1] / s[0])
+
+
+def _fmt(x) -> str:
+    return "[" + ", ".join(f"{v:.6g}" for v in np.ravel(x)) + "]"
+
+
+class NumericKinematics:
+    """Forward/inverse kinematics, task Jacobian and singularity measures of a closed chain.
+
+    Args:
+        plant: finalized open-chain plant (no constraints).
+        loop_closures: the ball constraints that close the loops (at least one).
+        active_joints: the actuated joints, in the order of ``q_a`` (one DoF each).
+        task: the controlled point and coordinates (:data:`TASK_COORDINATES`).
+        reference_positions: plant positions (approximately closed) that pick the working
+            and assembly mode; assembled by forward kinematics at construction.
+        min_type1, min_type2: smallest accepted singularity measures; inverse kinematics
+            checks both, forward kinematics the type II measure.
+        tolerance_m: loop-closure residual accepted by Newton (max norm, m).
+        max_active_step: forward kinematics moves ``q_a`` from the previous solution in
+            steps no larger than this (rad or m, max norm), to stay on the branch.
+        max_task_step: inverse kinematics moves along the task line in steps no larger than
+            this (m or rad, max norm).
+
+    The object keeps the last forward-kinematics solution as the start of the next one; give
+    ``guess=`` to start elsewhere.
+    """
+
+    def __init__(
+        self,
+        plant: MultibodyPlant,
+        loop_closures: Sequence[LoopClosure],
+        active_joints: Sequence[str],
+        task: TaskSpec,
+        reference_positions,
+        *,
+        min_type1: float = 0.0,
+        min_type2: float = 0.0,
+        tolerance_m: float = 1e-12,
+        max_iterations: int = 30,
+        max_active_step: float = 0.2,
+        max_task_step: float = 0.05,
+        name: str = "mechanism",
+    ):
+        self.plant = plant
+        self.name = name
+        if not loop_closures:
+            raise ValueError(
+                f"{name}: no loop closure: expected <drake:ball_constraint> elements in the "
+                "URDF or loop_closures in the description"
+            )
+        coordinates = tuple(task.coordinates)
+        if coordinates not in TASK_COORDINATES:
+            expected = " or ".join(str(list(c)) for c in sorted(TASK_COORDINATES))
+            raise ValueError(
+                f"{name}: task coordinates = {list(coordinates)}: expected {expected}"
+            )
+        self.task = task
+        self.coordinates = coordinates
+        self.num_task = len(coordinates)
+        self.context = plant.CreateDefaultContext()
+        self._world = plant.world_frame()
+        n_q, n_v = plant.num_positions(), plant.num_velocities()
+        self.active_joints = tuple(active_joints)
+        self.active_positions = np.array(
+            [self._single_dof(j).position_start() for j in self.active_joints], dtype=int
+        )
+        self.active_velocities = np.array(
+            [self._single_dof(j).velocity_start() for j in self.active_joints], dtype=int
+        )
+        self.passive_positions_index = np.setdiff1d(np.arange(n_q), self.active_positions)
+        self.passive_velocities = np.setdiff1d(np.arange(n_v), self.active_velocities)
+        self.num_active = len(self.active_joints)
+        self.num_passive_velocities = len(self.passive_velocities)
+        self._closures = [
+            (
+                self._body(c.body_A).body_frame(),
+                np.array(c.p_AP, dtype=float).reshape(3, 1),
+                self._body(c.body_B).body_frame(),
+                np.array(c.p_BQ, dtype=float).reshape(3, 1),
+            )
+            for c in loop_closures
+        ]
+        self.num_closure_rows = 3 * len(self._closures)
+        self._task_frame = self._body(task.body).body_frame()
+        self._task_point = np.array(task.point_m, dtype=float).reshape(3, 1)
+        self._task_rows = [_AXES[c] for c in coordinates if c != "phi"]
+        self._has_phi = "phi" in coordinates
+        self.min_type1 = float(min_type1)
+        self.min_type2 = float(min_type2)
+        self.tolerance_m = float(tolerance_m)
+        self.max_iterations = int(max_iterations)
+        self.max_active_step = float(max_active_step)
+        self.max_task_step = float(max_task_step)
+        q_ref = np.asarray(reference_positions, dtype=float)
+        if q_ref.shape != (n_q,):
+            raise ValueError(
+                f"{name}: reference positions of shape {q_ref.shape}: expected ({n_q},)"
+            )
+        self._last = q_ref.copy()
+        self.reference_positions = self.forward(q_ref[self.active_positions], guess=q_ref)
+        self.reference_task = self.task_coordinates(self.reference_positions)
+        self._last = self.reference_positions.copy()
+
+    # ------------------------------------------------------------------ lookups
+    def _body(self, name: str):
+        if not self.plant.HasBodyNamed(name):
+            raise ValueError(f"{self.name}: no body (frame) named {name!r} in the URDF")
+        return self.plant.GetBodyByName(name)
+
+    def _single_dof(self, name: str):
+        if not self.plant.HasJointNamed(name):
+            raise ValueError(f"{self.name}: active joint {name!r} is not a joint of the URDF")
+        joint = self.plant.GetJointByName(name)
+        if joint.num_positions() != 1 or joint.num_velocities() != 1:
+            raise ValueError(
+                f"{self.name}: active joint {name!r} has {joint.num_velocities()} DoF: "
+                "expected a one-DoF joint (revolute or prismatic)"
+            )
+        return joint
+
+    # ------------------------------------------------------------------ residuals
+    def _set(self, q) -> None:
+        self.plant.SetPositions(self.context, q)
+
+    def _closure_residual(self) -> np.ndarray:
+        ctx, out = self.context, []
+        for frame_A, p_AP, frame_B, p_BQ in self._closures:
+            p_P = self.plant.CalcPointsPositions(ctx, frame_A, p_AP, self._world)
+            p_Q = self.plant.CalcPointsPositions(ctx, frame_B, p_BQ, self._world)
+            out.append((p_P - p_Q).ravel())
+        return np.concatenate(out)
+
+    def _closure_jacobian(self) -> np.ndarray:
+        """dH/dv at the context's positions (3 rows per closure x num_velocities)."""
+        ctx, rows = self.context, []
+        for frame_A, p_AP, frame_B, p_BQ in self._closures:
+            J = self.plant.CalcJacobianTranslationalVelocity(
+                ctx, JacobianWrtVariable.kV, frame_A, p_AP, self._world, self._world
+            )
+            J -= self.plant.CalcJacobianTranslationalVelocity(
+                ctx, JacobianWrtVariable.kV, frame_B, p_BQ, self._world, self._world
+            )
+            rows.append(J)
+        return np.vstack(rows)
+
+    def _task_values(self) -> np.ndarray:
+        out = []
+        if self._task_rows:
+            p = self.plant.CalcPointsPositions(
+                self.context, self._task_frame, self._task_point, self._world
+            ).ravel()
+            out.extend(p[self._task_rows])
+        if self._has_phi:
+            R = self._task_frame.CalcRotationMatrixInWorld(self.context).matrix()
+            out.append(math.atan2(R[1, 0], R[0, 0]))
+        return np.array(out)
+
+    def _task_jacobian_full(self) -> np.ndarray:
+        """d(task)/dv at the context's positions (num_task x num_velocities)."""
+        J = self.plant.CalcJacobianSpatialVelocity(
+            self.context, JacobianWrtVariable.kV, self._task_frame, self._task_point,
+            self._world, self._world,
+        )  # rows: w (3), v (3)
+        rows = [J[3 + k] for k in self._task_rows]
+        if self._has_phi:
+            rows.append(J[2])
+        return np.array(rows)
+
+    def _task_error(self, x_target) -> np.ndarray:
+        e = self._task_values() - x_target
+        if self._has_phi:
+            e[-1] = (e[-1] + math.pi) % (2.0 * math.pi) - math.pi
+        return e
+
+    def _step(self, q, dv_free, free) -> np.ndarray:
+        dv = np.zeros(self.plant.num_velocities())
+        dv[free] = dv_free
+        self._set(q)
+        return q + self.plant.MapVelocityToQDot(self.context, dv)
+
+    def _newton(self, q, residual, jacobian, free):
+        """Newton from ``q`` on ``residual`` over the velocities ``free``; (q, |r|, converged)."""
+        r = residual(q)
+        norm = float(np.max(np.abs(r)))
+        for _ in range(self.max_iterations):
+            dv = -_pinv(jacobian(q)[:, free]) @ r
+            q = self._step(q, dv, free)
+            r = residual(q)
+            norm = float(np.max(np.abs(r)))
+            if norm <= self.tolerance_m and float(np.max(np.abs(dv))) <= 1e-9:
+                return q, norm, True  # quadratic tail: the next step would be < 1e-18
+            if not np.isfinite(norm):
+                break
+        return q, norm, norm <= self.tolerance_m
+
+    # ------------------------------------------------------------------ forward kinematics
+    def loop_closure_error(self, q) -> np.ndarray:
+        """H(q), m: the separation of each closure's two points (3 rows per closure)."""
+        self._set(np.asarray(q, dtype=float))
+        return self._closure_residual()
+
+    def type2_measure(self, q) -> float:
+        """Inverse condition number of dH/dv_p at ``q`` (type II singularity when 0)."""
+        self._set(np.asarray(q, dtype=float))
+        J_p = self._closure_jacobian()[:, self.passive_velocities]
+        return _inverse_condition(J_p, self.num_passive_velocities)
+
+    def forward(self, q_a, *, guess=None, check: bool = True) -> np.ndarray:
+        """Plant positions q of the closed chain at active positions ``q_a``.
+
+        Newton starts from ``guess`` (plant positions) or from the previous solution, moving
+        ``q_a`` there in steps of at most ``max_active_step`` so the branch is kept. With
+        ``check``, raises if the result is closer to a type II singularity than ``min_type2``.
+        """
+        q_a = np.asarray(q_a, dtype=float).ravel()
+        if q_a.shape != (self.num_active,) or not np.all(np.isfinite(q_a)):
+            raise ValueError(
+                f"{self.name}: active positions q_a = {q_a.tolist()}: expected "
+                f"{self.num_active} finite numbers ({', '.join(self.active_joints)})"
+            )
+        q = (self._last if guess is None else np.asarray(guess, dtype=float)).copy()
+        start = self.type2_measure(q)
+        if start < max(self.min_type2, 1e-9):
+            raise ValueError(
+                f"{self.name}: forward kinematics start q = {_fmt(q)} is at a type II "
+                f"singularity (measure {start:.3g} < {max(self.min_type2, 1e-9):g})"
+            )
+        q_a0 = q[self.active_positions].copy()
+        steps = max(1, math.ceil(float(np.max(np.abs(q_a - q_a0))) / self.max_active_step))
+        free = self.passive_velocities
+
+        def residual(q):
+            self._set(q)
+            return self._closure_residual()
+
+        def jacobian(q):
+            self._set(q)
+            return self._closure_jacobian()
+
+        for k in range(1, steps + 1):
+            q[self.active_positions] = q_a0 + (q_a - q_a0) * (k / steps)
+            q, norm, ok = self._newton(q, residual, jacobian, free)
+            if not ok:
+                raise ValueError(
+                    f"{self.name}: q_a = {_fmt(q_a)} cannot be assembled: Newton left "
+                    f"|H| = {norm:.3g} m > {self.tolerance_m:g} m (step {k} of {steps} from "
+                    f"q_a = {_fmt(q_a0)})"
+                )
+        if check and self.min_type2 > 0.0:
+            m2 = self.type2_measure(q)
+            if m2 < self.min_type2:
+                raise ValueError(
+                    f"{self.name}: q_a = {_fmt(q_a)} is too near a type II singularity "
+                    f"(measure {m2:.3g} < min_type2 {self.min_type2:g})"
+                )
+        self._last = q.copy()
+        return q
+
+    def passive_positions(self, q_a) -> np.ndarray:
+        """q_p at ``q_a``, in the plant's position order (the ``ActiveJointDynamics`` callback)."""
+        return self.forward(q_a)[self.passive_positions_index]
+
+    def task_coordinates(self, q) -> np.ndarray:
+        """Task coordinates at plant positions ``q``."""
+        self._set(np.asarray(q, dtype=float))
+        return self._task_values()
+
+    def forward_task(self, q_a) -> np.ndarray:
+        """Task coordinates at active positions ``q_a``."""
+        return self.task_coordinates(self.forward(q_a))
+
+    # ------------------------------------------------------------------ inverse kinematics
+    def ik_jacobian(self, q) -> np.ndarray:
+        """K = [dH/dv; d(task)/dv] at ``q`` (closure rows, then task rows)."""
+        self._set(np.asarray(q, dtype=float))
+        return np.vstack([self._closure_jacobian(), self._task_jacobian_full()])
+
+    def singularity(self, q) -> SingularityMeasure:
+        """Type I and type II measures at plant positions ``q`` (see the module docstring)."""
+        K = self.ik_jacobian(q)
+        J_p = K[: self.num_closure_rows, self.passive_velocities]
+        return SingularityMeasure(
+            type1=_inverse_condition(K, self.plant.num_velocities()),
+            type2=_inverse_condition(J_p, self.num_passive_velocities),
+        )
+
+    def inverse(self, x, *, guess=None) -> np.ndarray:
+        """Plant positions q of the closed chain with task coordinates ``x``.
+
+        Continuation along the straight task line from ``guess`` (plant positions of a closed
+        configuration; default: the reference configuration, i.e. the working mode) in steps
+        of at most ``max_task_step``. Raises for a point Newton cannot reach in that mode and
+        for a result nearer a singularity than the margins.
+        """
+        x = np.asarray(x, dtype=float).ravel()
+        if x.shape != (self.num_task,) or not np.all(np.isfinite(x)):
+            raise ValueError(
+                f"{self.name}: task point x = {np.ravel(x).tolist()}: expected "
+                f"{self.num_task} finite numbers ({', '.join(self.coordinates)})"
+            )
+        q = (self.reference_positions if guess is None else np.asarray(guess, dtype=float))
+        q = q.copy()
+        start = self.singularity(q)
+        if start.type1 < max(self.min_type1, 1e-9):
+            raise ValueError(
+                f"{self.name}: inverse kinematics start q = {_fmt(q)} is at a type I "
+                f"singularity (measure {start.type1:.3g} < {max(self.min_type1, 1e-9):g})"
+            )
+        x0 = self.task_coordinates(q)
+        dx = x - x0
+        if self._has_phi:
+            dx[-1] = (dx[-1] + math.pi) % (2.0 * math.pi) - math.pi
+        steps = max(1, math.ceil(float(np.max(np.abs(dx))) / self.max_task_step))
+        free = np.arange(self.plant.num_velocities())
+        for k in range(1, steps + 1):
+            target = x0 + dx * (k / steps)
+
+            def residual(q, target=target):
+                self._set(q)
+                return np.concatenate([self._closure_residual(), self._task_error(target)])
+
+            q, norm, ok = self._newton(q, residual, self.ik_jacobian, free)
+            measure = self.singularity(q) if ok else None
+            if not ok or measure.type1 < self.min_type1:
+                why = (
+                    f"Newton left a residual {norm:.3g} > {self.tolerance_m:g}"
+                    if not ok
+                    else f"type I measure {measure.type1:.3g} < min_type1 {self.min_type1:g}"
+                )
+                raise ValueError(
+                    f"{self.name}: task point x = {_fmt(x)} is unreachable in the working "
+                    f"mode: {why} at {k - 1} of {steps} steps from x = {_fmt(x0)}"
+                )
+        if measure.type2 < self.min_type2:
+            raise ValueError(
+                f"{self.name}: task point x = {_fmt(x)} is too near a type II singularity "
+                f"(measure {measure.type2:.3g} < min_type2 {self.min_type2:g})"
+            )
+        return q
+
+    def inverse_active(self, x, *, guess=None) -> np.ndarray:
+        """Active positions q_a for task coordinates ``x`` (see :meth:`inverse`)."""
+        return self.inverse(x, guess=guess)[self.active_positions]
+
+    # ------------------------------------------------------------------ velocities
+    def velocity_map(self, q) -> np.ndarray:
+        """Psi = dv/dv_a (num_velocities x num_active) at closed plant positions ``q``."""
+        self._set(np.asarray(q, dtype=float))
+        J = self._closure_jacobian()
+        psi = np.zeros((self.plant.num_velocities(), self.num_active))
+        psi[self.active_velocities] = np.eye(self.num_active)
+        psi[self.passive_velocities] = -_pinv(J[:, self.passive_velocities]) @ J[
+            :, self.active_velocities
+        ]
+        return psi
+
+    def task_jacobian(self, q) -> np.ndarray:
+        """J_x (num_task x num_active): task velocity = J_x v_a, at closed positions ``q``."""
+        psi = self.velocity_map(q)
+        return self._task_jacobian_full() @ psi
+
+    def task_bias(self, q, v_a) -> np.ndarray:
+        """Jdot_x v_a: task acceleration = J_x vdot_a + Jdot_x v_a, at closed ``q``."""
+        q = np.asarray(q, dtype=float)
+        psi = self.velocity_map(q)  # sets the positions
+        ctx = self.context
+        J_H = self._closure_jacobian()
+        v = psi @ np.asarray(v_a, dtype=float)
+        self.plant.SetVelocities(ctx, v)
+        a_H = []
+        for frame_A, p_AP, frame_B, p_BQ in self._closures:
+            a = self.plant.CalcBiasTranslationalAcceleration(
+                ctx, JacobianWrtVariable.kV, frame_A, p_AP, self._world, self._world
+            )
+            a -= self.plant.CalcBiasTranslationalAcceleration(
+                ctx, JacobianWrtVariable.kV, frame_B, p_BQ, self._world, self._world
+            )
+            a_H.append(a.ravel())
+        a_H = np.concatenate(a_H)
+        bias = self.plant.CalcBiasSpatialAcceleration(
+            ctx, JacobianWrtVariable.kV, self._task_frame, self._task_point, self._world,
+            self._world,
+        )
+        a_task = [bias.translational()[k] for k in self._task_rows]
+        if self._has_phi:
+            a_task.append(bias.rotational()[2])
+        vdot_p = -_pinv(J_H[:, self.passive_velocities]) @ a_H  # at vdot_a = 0
+        J_task_p = self._task_jacobian_full()[:, self.passive_velocities]
+        self.plant.SetVelocities(ctx, np.zeros(self.plant.num_velocities()))
+        return np.array(a_task) + J_task_p @ vdot_p
