@@ -270,7 +270,7 @@ def _rx(a):
 
 def delta_urdf() -> str:
     p = DELTA
-    R, r, L, l, h = (
+    R, r, L, l_f, h = (
         p["base_radius"], p["platform_radius"], p["upper_arm"], p["forearm"],
         p["parallelogram_width"],
     )
@@ -292,13 +292,13 @@ def delta_urdf() -> str:
         )
         out.append("  </link>\n")
         m = p["m_forearm"]
-        i_t = m * l**2 / 12
+        i_t = m * l_f**2 / 12
         out.append(f'  <link name="forearm{i}">\n')
-        out.append(_inertial(m, (0, 0, -l / 2), i_t, i_t, 1e-5))
+        out.append(_inertial(m, (0, 0, -l_f / 2), i_t, i_t, 1e-5))
         for side in (-1, 1):
             out.append(
-                _visual((side * h / 2, 0, -l / 2), (0, 0, 0),
-                        f'<cylinder radius="0.008" length="{_f(l)}"/>', "rod")
+                _visual((side * h / 2, 0, -l_f / 2), (0, 0, 0),
+                        f'<cylinder radius="0.008" length="{_f(l_f)}"/>', "rod")
             )
         out.append("  </link>\n")
         shoulder = (R * math.cos(alpha), R * math.sin(alpha), 0.0)
@@ -327,7 +327,7 @@ def delta_urdf() -> str:
     out.append("  </link>\n")
     out.append(
         '  <drake:joint name="w1" type="universal">\n    <parent link="forearm1"/>\n'
-        f'    <child link="platform"/>\n    <origin xyz="0 0 {_f(-l)}" rpy="0 0 {half_pi}"/>\n'
+        f'    <child link="platform"/>\n    <origin xyz="0 0 {_f(-l_f)}" rpy="0 0 {half_pi}"/>\n'
         "  </drake:joint>\n"
     )
     for i in (2, 3):
@@ -339,7 +339,7 @@ def delta_urdf() -> str:
         out.append(
             f'  <joint name="w{i}" type="continuous">\n    <parent link="forearm{i}"/>\n'
             f'    <child link="cross{i}"/>\n'
-            f'    <origin xyz="0 0 {_f(-l)}" rpy="0 0 {half_pi}"/>\n'
+            f'    <origin xyz="0 0 {_f(-l_f)}" rpy="0 0 {half_pi}"/>\n'
             '    <axis xyz="1 0 0"/>\n    <dynamics damping="0"/>\n  </joint>\n'
         )
     for i in (1, 2, 3):
@@ -361,7 +361,7 @@ def delta_urdf() -> str:
 def delta_reference(x=0.0, y=0.0, z=-1.1) -> dict[str, list[float]]:
     """Joint positions of the Delta with the platform centre at (x, y, z), elbows out."""
     p = DELTA
-    R, r, L, l = p["base_radius"], p["platform_radius"], p["upper_arm"], p["forearm"]
+    R, r, L, l_f = p["base_radius"], p["platform_radius"], p["upper_arm"], p["forearm"]
     q: dict[str, list[float]] = {}
     centre = np.array([x, y, z])
     for i, alpha in enumerate(DELTA_ANGLES, start=1):
@@ -369,16 +369,16 @@ def delta_reference(x=0.0, y=0.0, z=-1.1) -> dict[str, list[float]]:
         e = Rz[:, 0]
         wrist = centre + r * e
         local = Rz.T @ (wrist - R * e)  # in the leg frame, from the shoulder
-        # |(L cos th, 0, -L sin th) - local| = l  ->  A cos th + B sin th = C
+        # |(L cos th, 0, -L sin th) - local| = l_f  ->  A cos th + B sin th = C
         A, B = 2 * L * local[0], -2 * L * local[2]
-        C = L**2 + local @ local - l**2
+        C = L**2 + local @ local - l_f**2
         rho, base = math.hypot(A, B), math.atan2(B, A)
         th = base - math.acos(C / rho)  # the elbow-out branch (arm tip outward)
         th_alt = base + math.acos(C / rho)
         elbow_x = [L * math.cos(v) for v in (th, th_alt)]
         th = th if elbow_x[0] >= elbow_x[1] else th_alt
         elbow = R * e + Rz @ np.array([L * math.cos(th), 0, -L * math.sin(th)])
-        d = (wrist - elbow) / l
+        d = (wrist - elbow) / l_f
         F = Rz @ _ry(th) @ _rz(math.pi / 2)
         u = F.T @ d  # = -Rx(t0) Ry(t1) e_z
         t1 = math.asin(-u[0])
