@@ -265,7 +265,9 @@ def _discrete_plant(builder, urdf_text, time_step_s, extra_closures):
     Parser(plant).AddModelsFromString(urdf_text, "urdf")
     for c in extra_closures:
         plant.AddBallConstraint(
-            plant.GetBodyByName(c.body_A), np.array(c.p_AP), plant.GetBodyByName(c.body_B),
+            plant.GetBodyByName(c.body_A),
+            np.array(c.p_AP),
+            plant.GetBodyByName(c.body_B),
             np.array(c.p_BQ),
         )
     plant.Finalize()

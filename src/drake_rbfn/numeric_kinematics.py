@@ -147,9 +147,7 @@ class NumericKinematics:
         coordinates = tuple(task.coordinates)
         if coordinates not in TASK_COORDINATES:
             expected = " or ".join(str(list(c)) for c in sorted(TASK_COORDINATES))
-            raise ValueError(
-                f"{name}: task coordinates = {list(coordinates)}: expected {expected}"
-            )
+            raise ValueError(f"{name}: task coordinates = {list(coordinates)}: expected {expected}")
         self.task = task
         self.coordinates = coordinates
         self.num_task = len(coordinates)
@@ -254,8 +252,12 @@ class NumericKinematics:
     def _task_jacobian_full(self) -> np.ndarray:
         """d(task)/dv at the context's positions (num_task x num_velocities)."""
         J = self.plant.CalcJacobianSpatialVelocity(
-            self.context, JacobianWrtVariable.kV, self._task_frame, self._task_point,
-            self._world, self._world,
+            self.context,
+            JacobianWrtVariable.kV,
+            self._task_frame,
+            self._task_point,
+            self._world,
+            self._world,
         )  # rows: w (3), v (3)
         rows = [J[3 + k] for k in self._task_rows]
         if self._has_phi:
@@ -275,19 +277,43 @@ class NumericKinematics:
         return q + self.plant.MapVelocityToQDot(self.context, dv)
 
     def _newton(self, q, residual, jacobian, free):
-        """Newton from ``q`` on ``residual`` over the velocities ``free``; (q, |r|, converged)."""
+        """Newton from ``q`` on ``residual`` over the velocities ``free``; (q, |r|, converged).
+
+        A step that increases the residual is halved (up to 8 times).
+        """
         r = residual(q)
         norm = float(np.max(np.abs(r)))
         for _ in range(self.max_iterations):
             dv = -_pinv(jacobian(q)[:, free]) @ r
-            q = self._step(q, dv, free)
-            r = residual(q)
-            norm = float(np.max(np.abs(r)))
+            for _ in range(8):
+                q_new = self._step(q, dv, free)
+                r_new = residual(q_new)
+                norm_new = float(np.max(np.abs(r_new)))
+                if norm_new < norm or norm_new <= self.tolerance_m:
+                    break
+                dv = 0.5 * dv
+            q, r, norm = q_new, r_new, norm_new
             if norm <= self.tolerance_m and float(np.max(np.abs(dv))) <= 1e-9:
                 return q, norm, True  # quadratic tail: the next step would be < 1e-18
             if not np.isfinite(norm):
                 break
         return q, norm, norm <= self.tolerance_m
+
+    def _continuation(self, q, steps, solve):
+        """Follow ``solve(q, s) -> (q, |r|, ok)`` from s = 0 to 1 in ``steps`` steps, halving a
+        step that fails (down to 1/64 of it). Returns (q, |r|, s_reached, ok)."""
+        s, ds, norm = 0.0, 1.0 / steps, 0.0
+        while s < 1.0:
+            s_new = min(1.0, s + ds)
+            q_new, norm, ok = solve(q.copy(), s_new)
+            if ok:
+                q, s = q_new, s_new
+                ds = min(1.0 / steps, 2.0 * ds)
+            else:
+                ds *= 0.5
+                if ds < 1.0 / (64 * steps):
+                    return q, norm, s, False
+        return q, norm, 1.0, True
 
     # ------------------------------------------------------------------ forward kinematics
     def loop_closure_error(self, q) -> np.ndarray:
@@ -333,15 +359,17 @@ class NumericKinematics:
             self._set(q)
             return self._closure_jacobian()
 
-        for k in range(1, steps + 1):
-            q[self.active_positions] = q_a0 + (q_a - q_a0) * (k / steps)
-            q, norm, ok = self._newton(q, residual, jacobian, free)
-            if not ok:
-                raise ValueError(
-                    f"{self.name}: q_a = {_fmt(q_a)} cannot be assembled: Newton left "
-                    f"|H| = {norm:.3g} m > {self.tolerance_m:g} m (step {k} of {steps} from "
-                    f"q_a = {_fmt(q_a0)})"
-                )
+        def solve(q, s):
+            q[self.active_positions] = q_a0 + (q_a - q_a0) * s
+            return self._newton(q, residual, jacobian, free)
+
+        q, norm, reached, ok = self._continuation(q, steps, solve)
+        if not ok:
+            raise ValueError(
+                f"{self.name}: q_a = {_fmt(q_a)} cannot be assembled: Newton left "
+                f"|H| = {norm:.3g} m > {self.tolerance_m:g} m at {reached:.3g} of the way from "
+                f"q_a = {_fmt(q_a0)}"
+            )
         if check and self.min_type2 > 0.0:
             m2 = self.type2_measure(q)
             if m2 < self.min_type2:
@@ -394,7 +422,7 @@ class NumericKinematics:
                 f"{self.name}: task point x = {np.ravel(x).tolist()}: expected "
                 f"{self.num_task} finite numbers ({', '.join(self.coordinates)})"
             )
-        q = (self.reference_positions if guess is None else np.asarray(guess, dtype=float))
+        q = self.reference_positions if guess is None else np.asarray(guess, dtype=float)
         q = q.copy()
         start = self.singularity(q)
         if start.type1 < max(self.min_type1, 1e-9):
@@ -408,25 +436,29 @@ class NumericKinematics:
             dx[-1] = (dx[-1] + math.pi) % (2.0 * math.pi) - math.pi
         steps = max(1, math.ceil(float(np.max(np.abs(dx))) / self.max_task_step))
         free = np.arange(self.plant.num_velocities())
-        for k in range(1, steps + 1):
-            target = x0 + dx * (k / steps)
 
-            def residual(q, target=target):
+        def solve(q, s):
+            target = x0 + dx * s
+
+            def residual(q):
                 self._set(q)
                 return np.concatenate([self._closure_residual(), self._task_error(target)])
 
             q, norm, ok = self._newton(q, residual, self.ik_jacobian, free)
-            measure = self.singularity(q) if ok else None
-            if not ok or measure.type1 < self.min_type1:
-                why = (
-                    f"Newton left a residual {norm:.3g} > {self.tolerance_m:g}"
-                    if not ok
-                    else f"type I measure {measure.type1:.3g} < min_type1 {self.min_type1:g}"
-                )
-                raise ValueError(
-                    f"{self.name}: task point x = {_fmt(x)} is unreachable in the working "
-                    f"mode: {why} at {k - 1} of {steps} steps from x = {_fmt(x0)}"
-                )
+            return q, norm, ok and self.singularity(q).type1 >= self.min_type1
+
+        q, norm, reached, ok = self._continuation(q, steps, solve)
+        measure = self.singularity(q)
+        if not ok:
+            why = (
+                f"Newton left a residual {norm:.3g} > {self.tolerance_m:g}"
+                if norm > self.tolerance_m
+                else f"type I measure below min_type1 {self.min_type1:g}"
+            )
+            raise ValueError(
+                f"{self.name}: task point x = {_fmt(x)} is unreachable in the working mode: "
+                f"{why} at {reached:.3g} of the way from x = {_fmt(x0)}"
+            )
         if measure.type2 < self.min_type2:
             raise ValueError(
                 f"{self.name}: task point x = {_fmt(x)} is too near a type II singularity "
@@ -445,9 +477,9 @@ class NumericKinematics:
         J = self._closure_jacobian()
         psi = np.zeros((self.plant.num_velocities(), self.num_active))
         psi[self.active_velocities] = np.eye(self.num_active)
-        psi[self.passive_velocities] = -_pinv(J[:, self.passive_velocities]) @ J[
-            :, self.active_velocities
-        ]
+        psi[self.passive_velocities] = (
+            -_pinv(J[:, self.passive_velocities]) @ J[:, self.active_velocities]
+        )
         return psi
 
     def task_jacobian(self, q) -> np.ndarray:
@@ -474,7 +506,11 @@ class NumericKinematics:
             a_H.append(a.ravel())
         a_H = np.concatenate(a_H)
         bias = self.plant.CalcBiasSpatialAcceleration(
-            ctx, JacobianWrtVariable.kV, self._task_frame, self._task_point, self._world,
+            ctx,
+            JacobianWrtVariable.kV,
+            self._task_frame,
+            self._task_point,
+            self._world,
             self._world,
         )
         a_task = [bias.translational()[k] for k in self._task_rows]
