@@ -15,7 +15,7 @@ import time
 
 import numpy as np
 from pydrake.systems.analysis import ApplySimulatorConfig, Simulator, SimulatorConfig
-from pydrake.systems.framework import BasicVector, LeafSystem
+from pydrake.systems.framework import LeafSystem
 
 from drake_rbfn.description import Mechanism
 
@@ -144,8 +144,11 @@ def main() -> None:
         result = run(
             name, args.duration or DURATIONS[name], args.speed, start=start, launch=args.launch
         )
-        print(" ".join(f"{k}={v:.4g}" if isinstance(v, float) else f"{k}={v}"
-                       for k, v in result.items()))
+        print(
+            " ".join(
+                f"{k}={v:.4g}" if isinstance(v, float) else f"{k}={v}" for k, v in result.items()
+            )
+        )
 
 
 if __name__ == "__main__":

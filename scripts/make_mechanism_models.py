@@ -121,9 +121,7 @@ def three_rrr_urdf() -> str:
             out.append(f'  <link name="{name}">\n')
             out.append(_inertial(mass, (length / 2, 0, 0), 1e-6, izz, izz))
             out.append(_visual((length / 2, 0, z), (0, 0, 0), bar.format(length), "leg"))
-            out.append(
-                _visual((0, 0, z), (0, 0, 0), '<sphere radius="0.008"/>', "joint")
-            )
+            out.append(_visual((0, 0, z), (0, 0, 0), '<sphere radius="0.008"/>', "joint"))
             out.append("  </link>\n")
         A = (R * math.cos(alpha), R * math.sin(alpha), 0.0)
         out.append(
@@ -150,7 +148,9 @@ def three_rrr_urdf() -> str:
         yaw = math.atan2(d[1], d[0])
         out.append(
             _visual(
-                (mid[0], mid[1], 0.016), (0, 0, yaw), f'<box size="{_f(side)} 0.012 0.004"/>',
+                (mid[0], mid[1], 0.016),
+                (0, 0, yaw),
+                f'<box size="{_f(side)} 0.012 0.004"/>',
                 "platform",
             )
         )
@@ -168,7 +168,10 @@ def three_rrr_urdf() -> str:
     for i in (2, 3):
         out.append(
             _ball(
-                f"distal{i}", (l2, 0, 0), "platform", C[i - 1] - C[0],
+                f"distal{i}",
+                (l2, 0, 0),
+                "platform",
+                C[i - 1] - C[0],
                 f"Loop {i - 1}: tip of distal{i} on the platform joint C{i}.",
             )
         )
@@ -271,7 +274,10 @@ def _rx(a):
 def delta_urdf() -> str:
     p = DELTA
     R, r, L, l_f, h = (
-        p["base_radius"], p["platform_radius"], p["upper_arm"], p["forearm"],
+        p["base_radius"],
+        p["platform_radius"],
+        p["upper_arm"],
+        p["forearm"],
         p["parallelogram_width"],
     )
     out = [DELTA_HEADER.format(**p), '<robot name="delta" xmlns:drake="http://drake.mit.edu">\n']
@@ -287,8 +293,9 @@ def delta_urdf() -> str:
         out.append(f'  <link name="upper_arm{i}">\n')
         out.append(_inertial(m, (L / 2, 0, 0), 1e-5, i_t, i_t))
         out.append(
-            _visual((L / 2, 0, 0), (0, half_pi, 0),
-                    f'<cylinder radius="0.02" length="{_f(L)}"/>', "arm")
+            _visual(
+                (L / 2, 0, 0), (0, half_pi, 0), f'<cylinder radius="0.02" length="{_f(L)}"/>', "arm"
+            )
         )
         out.append("  </link>\n")
         m = p["m_forearm"]
@@ -297,8 +304,12 @@ def delta_urdf() -> str:
         out.append(_inertial(m, (0, 0, -l_f / 2), i_t, i_t, 1e-5))
         for side in (-1, 1):
             out.append(
-                _visual((side * h / 2, 0, -l_f / 2), (0, 0, 0),
-                        f'<cylinder radius="0.008" length="{_f(l_f)}"/>', "rod")
+                _visual(
+                    (side * h / 2, 0, -l_f / 2),
+                    (0, 0, 0),
+                    f'<cylinder radius="0.008" length="{_f(l_f)}"/>',
+                    "rod",
+                )
             )
         out.append("  </link>\n")
         shoulder = (R * math.cos(alpha), R * math.sin(alpha), 0.0)
@@ -321,8 +332,7 @@ def delta_urdf() -> str:
     out.append('  <link name="platform">\n')
     out.append(_inertial(m, centre, m * r**2 / 4, m * r**2 / 4, m * r**2 / 2))
     out.append(
-        _visual(centre, (0, 0, 0), f'<cylinder radius="{_f(1.6 * r)}" length="0.02"/>',
-                "platform")
+        _visual(centre, (0, 0, 0), f'<cylinder radius="{_f(1.6 * r)}" length="0.02"/>', "platform")
     )
     out.append("  </link>\n")
     out.append(
@@ -350,7 +360,10 @@ def delta_urdf() -> str:
             # the cross's +y axis runs along -t_i (as leg 1's platform +y does along -t_1)
             out.append(
                 _ball(
-                    f"cross{i}", (0, sign * h / 2, 0), "platform", c - sign * h / 2 * t[i - 1],
+                    f"cross{i}",
+                    (0, sign * h / 2, 0),
+                    "platform",
+                    c - sign * h / 2 * t[i - 1],
                     f"Hinge of leg {i}: point {'+' if sign > 0 else '-'}h/2 of its axis.",
                 )
             )

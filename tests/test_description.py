@@ -40,7 +40,11 @@ def test_packaged_mechanisms():
 
 @pytest.mark.parametrize(
     ("name", "coordinates", "closures"),
-    [("fivebar", ("x", "y"), 1), ("three_rrr", ("x", "y", "phi"), 2), ("delta", ("x", "y", "z"), 4)],
+    [
+        ("fivebar", ("x", "y"), 1),
+        ("three_rrr", ("x", "y", "phi"), 2),
+        ("delta", ("x", "y", "z"), 4),
+    ],
 )
 def test_load_by_name(name, coordinates, closures):
     mech = Mechanism.load(name)
@@ -86,7 +90,9 @@ def test_com_scale_is_applied_to_the_plant():
 def test_description_closures_close_a_urdf_without_drake_tags(tmp_path):
     """The five-bar without its <drake:ball_constraint>, closed from the description, gives the
     same kinematics."""
-    urdf = re.sub(r"<drake:ball_constraint>.*?</drake:ball_constraint>", "", FIVEBAR_URDF, flags=re.S)
+    urdf = re.sub(
+        r"<drake:ball_constraint>.*?</drake:ball_constraint>", "", FIVEBAR_URDF, flags=re.S
+    )
     yaml_text = FIVEBAR_YAML + (
         "loop_closures:\n"
         "  - {body_A: link12, p_AP_m: [0.18, 0, 0], body_B: link22, p_BQ_m: [0.18, 0, 0]}\n"
@@ -117,7 +123,9 @@ def test_unknown_mechanism_name():
 
 
 def test_missing_active_joint(tmp_path):
-    path = _write(tmp_path, FIVEBAR_YAML.replace("active_joints: [a1, a2]", "active_joints: [a1, a9]"))
+    path = _write(
+        tmp_path, FIVEBAR_YAML.replace("active_joints: [a1, a2]", "active_joints: [a1, a9]")
+    )
     with pytest.raises(ValueError, match="active_joints names 'a9', not a joint") as error:
         Mechanism.load(path)
     _one_line(error)
@@ -138,9 +146,7 @@ def test_missing_task_frame(tmp_path):
 
 
 def test_missing_closure_frame(tmp_path):
-    yaml_text = FIVEBAR_YAML + (
-        "loop_closures:\n  - {body_A: link12, body_B: link99}\n"
-    )
+    yaml_text = FIVEBAR_YAML + ("loop_closures:\n  - {body_A: link12, body_B: link99}\n")
     with pytest.raises(ValueError, match="loop_closures\\[0\\] names body 'link99'") as error:
         Mechanism.load(_write(tmp_path, yaml_text))
     _one_line(error)
@@ -154,7 +160,9 @@ def test_bad_task_coordinates(tmp_path):
 
 
 def test_urdf_without_a_closure(tmp_path):
-    urdf = re.sub(r"<drake:ball_constraint>.*?</drake:ball_constraint>", "", FIVEBAR_URDF, flags=re.S)
+    urdf = re.sub(
+        r"<drake:ball_constraint>.*?</drake:ball_constraint>", "", FIVEBAR_URDF, flags=re.S
+    )
     with pytest.raises(ValueError, match="robot.urdf has no loop closure: expected") as error:
         Mechanism.load(_write(tmp_path, FIVEBAR_YAML, urdf))
     _one_line(error)
@@ -189,7 +197,9 @@ def test_start_at_a_type_i_singularity():
     k = Mechanism.load("fivebar").kinematics
     q = k.reference_positions.copy()
     q[k.plant.GetJointByName("p1").position_start()] = 0.0
-    with pytest.raises(ValueError, match=r"inverse kinematics start .* type I singularity") as error:
+    with pytest.raises(
+        ValueError, match=r"inverse kinematics start .* type I singularity"
+    ) as error:
         k.inverse([0.07, 0.15], guess=q)
     _one_line(error)
 

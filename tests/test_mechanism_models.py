@@ -93,9 +93,7 @@ class _Lagrangian:
             self.plant.EvalBodyPoseInWorld(self.context, b).rotation().matrix()
             for b, *_ in self.bodies
         ]
-        cols = [
-            _d1(lambda s, e=e: self._poses(q_a + s * e, guess), self.h) for e in np.eye(na)
-        ]
+        cols = [_d1(lambda s, e=e: self._poses(q_a + s * e, guess), self.h) for e in np.eye(na)]
         Ma = np.zeros((na, na))
         for j, (_, m, _, I_com) in enumerate(self.bodies):
             Jv = np.column_stack([c[j, :3] for c in cols])

@@ -82,6 +82,17 @@ class SingularityMeasure:
         return min(self.type1, self.type2)
 
 
+def _pinv_and_measure(A: np.ndarray, rank: int, rcond: float = 1e-10):
+    """(pseudo-inverse of A, s_rank / s_1) from one SVD; singular values below ``rcond`` x the
+    largest (redundant rows) are dropped from the inverse."""
+    U, s, Vt = np.linalg.svd(A, full_matrices=False)
+    keep = s > rcond * s[0] if s.size and s[0] > 0 else np.zeros(s.shape, bool)
+    inv = np.zeros_like(s)
+    inv[keep] = 1.0 / s[keep]
+    measure = float(s[rank - 1] / s[0]) if len(s) >= rank and s[0] > 0 else 0.0
+    return (Vt.T * inv) @ U.T, measure
+
+
 def _pinv(A: np.ndarray, rcond: float = 1e-10) -> np.ndarray:
     """Pseudo-inverse ignoring singular values below ``rcond`` x the largest (redundant rows)."""
     return np.linalg.pinv(A, rcond=rcond)
@@ -111,7 +122,8 @@ class NumericKinematics:
             and assembly mode; assembled by forward kinematics at construction.
         min_type1, min_type2: smallest accepted singularity measures; inverse kinematics
             checks both, forward kinematics the type II measure.
-        tolerance_m: loop-closure residual accepted by Newton (max norm, m).
+        tolerance_m: residual at which Newton stops (max norm, m); a residual at most 1000
+            times larger is accepted when Newton stalls on rounding.
         max_active_step: forward kinematics moves ``q_a`` from the previous solution in
             steps no larger than this (rad or m, max norm), to stay on the branch.
         max_task_step: inverse kinematics moves along the task line in steps no larger than
@@ -131,7 +143,7 @@ class NumericKinematics:
         *,
         min_type1: float = 0.0,
         min_type2: float = 0.0,
-        tolerance_m: float = 1e-12,
+        tolerance_m: float = 1e-14,
         max_iterations: int = 30,
         max_active_step: float = 0.2,
         max_task_step: float = 0.05,
@@ -277,43 +289,52 @@ class NumericKinematics:
         return q + self.plant.MapVelocityToQDot(self.context, dv)
 
     def _newton(self, q, residual, jacobian, free):
-        """Newton from ``q`` on ``residual`` over the velocities ``free``; (q, |r|, converged).
+        """Newton from ``q`` on ``residual`` over the velocities ``free``.
 
-        A step that increases the residual is halved (up to 8 times).
+        Returns ``(q, |r|, converged, measure)``, ``measure`` the inverse condition number of
+        the last Jacobian (over ``len(free)`` singular values). A step that increases the
+        residual is halved (up to 8 times).
         """
+        tol, floor = self.tolerance_m, 1e3 * self.tolerance_m
         r = residual(q)
         norm = float(np.max(np.abs(r)))
+        measure = 0.0
         for _ in range(self.max_iterations):
-            dv = -_pinv(jacobian(q)[:, free]) @ r
+            pinv, measure = _pinv_and_measure(jacobian(q)[:, free], len(free))
+            dv = -pinv @ r
             for _ in range(8):
                 q_new = self._step(q, dv, free)
                 r_new = residual(q_new)
                 norm_new = float(np.max(np.abs(r_new)))
-                if norm_new < norm or norm_new <= self.tolerance_m:
+                if norm_new < norm or norm_new <= floor:
                     break
                 dv = 0.5 * dv
+            stalled = norm_new > 0.5 * norm
             q, r, norm = q_new, r_new, norm_new
-            if norm <= self.tolerance_m and float(np.max(np.abs(dv))) <= 1e-9:
-                return q, norm, True  # quadratic tail: the next step would be < 1e-18
+            if norm <= tol or (stalled and norm <= floor):
+                return q, norm, True, measure
             if not np.isfinite(norm):
                 break
-        return q, norm, norm <= self.tolerance_m
+        return q, norm, norm <= floor, measure
 
     def _continuation(self, q, steps, solve):
-        """Follow ``solve(q, s) -> (q, |r|, ok)`` from s = 0 to 1 in ``steps`` steps, halving a
-        step that fails (down to 1/64 of it). Returns (q, |r|, s_reached, ok)."""
-        s, ds, norm = 0.0, 1.0 / steps, 0.0
+        """Follow ``solve(q, s) -> (q, |r|, ok, measure)`` from s = 0 to 1 in ``steps`` steps,
+        halving a step that fails (down to 1/64 of it).
+
+        Returns ``(q, |r|, s_reached, ok, measure)``.
+        """
+        s, ds, norm, measure = 0.0, 1.0 / steps, 0.0, 0.0
         while s < 1.0:
             s_new = min(1.0, s + ds)
-            q_new, norm, ok = solve(q.copy(), s_new)
+            q_new, norm, ok, m = solve(q.copy(), s_new)
             if ok:
-                q, s = q_new, s_new
+                q, s, measure = q_new, s_new, m
                 ds = min(1.0 / steps, 2.0 * ds)
             else:
                 ds *= 0.5
                 if ds < 1.0 / (64 * steps):
-                    return q, norm, s, False
-        return q, norm, 1.0, True
+                    return q, norm, s, False, measure
+        return q, norm, 1.0, True, measure
 
     # ------------------------------------------------------------------ forward kinematics
     def loop_closure_error(self, q) -> np.ndarray:
@@ -340,13 +361,16 @@ class NumericKinematics:
                 f"{self.name}: active positions q_a = {q_a.tolist()}: expected "
                 f"{self.num_active} finite numbers ({', '.join(self.active_joints)})"
             )
-        q = (self._last if guess is None else np.asarray(guess, dtype=float)).copy()
-        start = self.type2_measure(q)
-        if start < max(self.min_type2, 1e-9):
-            raise ValueError(
-                f"{self.name}: forward kinematics start q = {_fmt(q)} is at a type II "
-                f"singularity (measure {start:.3g} < {max(self.min_type2, 1e-9):g})"
-            )
+        if guess is None:
+            q = self._last.copy()  # a checked solution
+        else:
+            q = np.asarray(guess, dtype=float).copy()
+            start = self.type2_measure(q)
+            if start < max(self.min_type2, 1e-9):
+                raise ValueError(
+                    f"{self.name}: forward kinematics start q = {_fmt(q)} is at a type II "
+                    f"singularity (measure {start:.3g} < {max(self.min_type2, 1e-9):g})"
+                )
         q_a0 = q[self.active_positions].copy()
         steps = max(1, math.ceil(float(np.max(np.abs(q_a - q_a0))) / self.max_active_step))
         free = self.passive_velocities
@@ -363,15 +387,16 @@ class NumericKinematics:
             q[self.active_positions] = q_a0 + (q_a - q_a0) * s
             return self._newton(q, residual, jacobian, free)
 
-        q, norm, reached, ok = self._continuation(q, steps, solve)
+        q, norm, reached, ok, m2 = self._continuation(q, steps, solve)
         if not ok:
             raise ValueError(
                 f"{self.name}: q_a = {_fmt(q_a)} cannot be assembled: Newton left "
-                f"|H| = {norm:.3g} m > {self.tolerance_m:g} m at {reached:.3g} of the way from "
-                f"q_a = {_fmt(q_a0)}"
+                f"|H| = {norm:.3g} m > {1e3 * self.tolerance_m:g} m at {reached:.3g} of the way "
+                f"from q_a = {_fmt(q_a0)}"
             )
+        # m2: the type II measure of the last Newton iterate, within the final step (a
+        # relative change below ~1e-6) of the solution's
         if check and self.min_type2 > 0.0:
-            m2 = self.type2_measure(q)
             if m2 < self.min_type2:
                 raise ValueError(
                     f"{self.name}: q_a = {_fmt(q_a)} is too near a type II singularity "
@@ -444,15 +469,15 @@ class NumericKinematics:
                 self._set(q)
                 return np.concatenate([self._closure_residual(), self._task_error(target)])
 
-            q, norm, ok = self._newton(q, residual, self.ik_jacobian, free)
-            return q, norm, ok and self.singularity(q).type1 >= self.min_type1
+            q, norm, ok, type1 = self._newton(q, residual, self.ik_jacobian, free)
+            return q, norm, ok and type1 >= self.min_type1, type1
 
-        q, norm, reached, ok = self._continuation(q, steps, solve)
+        q, norm, reached, ok, _ = self._continuation(q, steps, solve)
         measure = self.singularity(q)
         if not ok:
             why = (
-                f"Newton left a residual {norm:.3g} > {self.tolerance_m:g}"
-                if norm > self.tolerance_m
+                f"Newton left a residual {norm:.3g} > {1e3 * self.tolerance_m:g}"
+                if norm > 1e3 * self.tolerance_m
                 else f"type I measure below min_type1 {self.min_type1:g}"
             )
             raise ValueError(
