@@ -131,8 +131,9 @@ def test_active_joint_dynamics_satisfy_lagranges_equations(mechanisms, rng, name
     """Ma, Ca v, Ga of ActiveJointDynamics (through Psi) against T and V link by link.
 
     Nested fourth-order stencils (h = delta = 1e-3): truncation ~1e-12 relative; the inner
-    stencil's rounding (~1e-13 relative) divided by the outer step gives ~1e-10 in Ca v and Ga,
-    so a relative tolerance of 1e-7 on the largest entry bounds every error with margin.
+    stencil's rounding (~1e-13 relative) divided by the outer step gives ~1e-10 in Ca v and Ga.
+    Observed: Ma to 1e-10, Ca v to 1.2e-9, Ga to 3e-12 of the largest entry of Ma (or Ga), so
+    the bounds below (1e-9, 1e-8, 1e-9) leave a margin of about 10.
     """
     mech = mechanisms[name]
     k = mech.kinematics
@@ -147,9 +148,9 @@ def test_active_joint_dynamics_satisfy_lagranges_equations(mechanisms, rng, name
         Ma, Ca_v, Ga = lagrangian.terms(q_a, v_a)
         scale = np.max(np.abs(Ma))
         np.testing.assert_allclose(t["Ma"], Ma, rtol=0, atol=1e-9 * scale)
-        np.testing.assert_allclose(t["Ca_v"], Ca_v, rtol=0, atol=1e-7 * scale)
+        np.testing.assert_allclose(t["Ca_v"], Ca_v, rtol=0, atol=1e-8 * scale)
         g_scale = max(np.max(np.abs(Ga)), scale)
-        np.testing.assert_allclose(t["Ga"], Ga, rtol=0, atol=1e-7 * g_scale)
+        np.testing.assert_allclose(t["Ga"], Ga, rtol=0, atol=1e-9 * g_scale)
 
 
 # ------------------------------------------------------------------ energy
