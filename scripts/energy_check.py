@@ -74,7 +74,7 @@ def run(
     system = FreeMotion(mechanism)
     k = mechanism.kinematics
     rng = np.random.default_rng(seed)
-    q_a0 = k.reference_positions[k.active_positions] if start is None else np.asarray(start)
+    q_a0 = k.reference_positions[k.active_q_index] if start is None else np.asarray(start)
     k.forward(q_a0)
     v_a0 = speed * rng.uniform(-1, 1, mechanism.num_active) + launch
     simulator = Simulator(system)

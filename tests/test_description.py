@@ -207,7 +207,7 @@ def test_start_at_a_type_i_singularity():
 def test_assembly_newton_cannot_close():
     """3-RRR arms turned 0.25 rad each: no platform pose closes both loops."""
     k = Mechanism.load("three_rrr").kinematics
-    q_a = k.reference_positions[k.active_positions] + 0.25
+    q_a = k.reference_positions[k.active_q_index] + 0.25
     with pytest.raises(ValueError, match=r"q_a = \[.*\] cannot be assembled: Newton left") as e:
         k.forward(q_a)
     _one_line(e)

@@ -43,7 +43,7 @@ def test_three_rrr_moves_in_the_horizontal_plane(mechanisms):
     """Gravity (-z) is normal to the plane of motion: no generalized gravity force."""
     mech = mechanisms["three_rrr"]
     dynamics = mech.make_dynamics()
-    q_a = mech.kinematics.reference_positions[mech.kinematics.active_positions]
+    q_a = mech.kinematics.reference_positions[mech.kinematics.active_q_index]
     np.testing.assert_array_equal(dynamics.terms(q_a, np.zeros(3))["Ga"], 0.0)
 
 
@@ -141,7 +141,7 @@ def test_active_joint_dynamics_satisfy_lagranges_equations(mechanisms, rng, name
     lagrangian = _Lagrangian(mech)
     for _ in range(2):
         q = k.inverse(k.reference_task + rng.uniform(-1, 1, 3) * TASK_BOX[name])
-        q_a = q[k.active_positions]
+        q_a = q[k.active_q_index]
         v_a = rng.uniform(-1, 1, 3)
         k.forward(q_a, guess=q)
         t = dynamics.terms(q_a, v_a)
@@ -187,7 +187,7 @@ def test_free_motion_conserves_energy(mechanisms, rng, name, duration_s):
     mech = mechanisms[name]
     system = _FreeMotion(mech)
     k = mech.kinematics
-    x0 = np.concatenate([k.reference_positions[k.active_positions], rng.uniform(-0.2, 0.2, 3)])
+    x0 = np.concatenate([k.reference_positions[k.active_q_index], rng.uniform(-0.2, 0.2, 3)])
     simulator = Simulator(system)
     ApplySimulatorConfig(
         SimulatorConfig(integration_scheme="runge_kutta3", accuracy=1e-10, max_step_size=0.1),

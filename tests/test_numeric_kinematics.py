@@ -110,7 +110,7 @@ def test_inverse_then_forward_round_trip(mechanisms, rng, name):
         q = k.inverse(x)
         np.testing.assert_allclose(k.task_coordinates(q), x, rtol=0, atol=1e-12)
         # forward kinematics from the reference (not from q) finds the same assembly
-        q_fk = k.forward(q[k.active_positions], guess=k.reference_positions)
+        q_fk = k.forward(q[k.active_q_index], guess=k.reference_positions)
         worst = max(worst, float(np.max(np.abs(q_fk - q))))
         np.testing.assert_allclose(q_fk, q, rtol=0, atol=1e-10)
         assert np.max(np.abs(k.loop_closure_error(q_fk))) <= 1e-12
@@ -125,7 +125,7 @@ def test_forward_then_inverse_round_trip(mechanisms, rng, name):
         q_a = k.inverse_active(x)  # a reachable active configuration
         q = k.forward(q_a, guess=k.reference_positions)
         q_ik = k.inverse(k.task_coordinates(q))
-        np.testing.assert_allclose(q_ik[k.active_positions], q_a, rtol=0, atol=1e-10)
+        np.testing.assert_allclose(q_ik[k.active_q_index], q_a, rtol=0, atol=1e-10)
 
 
 def _stencil_derivatives(f, h):
@@ -147,7 +147,7 @@ def test_task_jacobian_and_rate_against_finite_differences(mechanisms, rng, name
     k = mech.kinematics
     for x in _random_targets(mech, rng, 3):
         q0 = k.inverse(x)
-        q_a0 = q0[k.active_positions]
+        q_a0 = q0[k.active_q_index]
         v = rng.uniform(-1, 1, k.num_active)
         a = rng.uniform(-1, 1, k.num_active)
         k.forward(q_a0, guess=q0)
@@ -169,16 +169,16 @@ def test_velocity_map_keeps_the_loops_closed(mechanisms, rng, name):
     psi = k.velocity_map(q)
     J_H = k.ik_jacobian(q)[: k.num_closure_rows]
     np.testing.assert_allclose(J_H @ psi, 0.0, atol=1e-12)
-    np.testing.assert_array_equal(psi[k.active_velocities], np.eye(k.num_active))
+    np.testing.assert_array_equal(psi[k.active_v_index], np.eye(k.num_active))
 
 
 def test_forward_kinematics_keeps_the_branch_over_a_large_jump(mechanisms):
     """A jump of 0.3 rad in q_a is taken in steps: the 3-RRR stays in its working mode."""
     k = mechanisms["three_rrr"].kinematics
     q_ref = k.reference_positions
-    q_a = q_ref[k.active_positions] + np.array([0.3, 0.1, -0.2])
+    q_a = q_ref[k.active_q_index] + np.array([0.3, 0.1, -0.2])
     far = k.forward(q_a, guess=q_ref)
-    back = k.forward(q_ref[k.active_positions], guess=far)
+    back = k.forward(q_ref[k.active_q_index], guess=far)
     np.testing.assert_allclose(back, q_ref, atol=1e-12)
     assert k.max_active_step < 0.3  # so the jump above was stepped
 

@@ -4,8 +4,8 @@ The mechanism is its spanning tree (the plant, constraints removed) plus loop cl
 ``H(q) = p_P(q) - p_Q(q) = 0`` (ball constraints: point P of body A on point Q of body B, three
 rows each). The generalized positions ``q`` split into active ``q_a`` (the actuated joints, in
 the description's order) and passive ``q_p``; the velocities ``v`` likewise into ``v_a`` and
-``v_p``. Position and velocity indices are kept apart (``active_positions`` /
-``active_velocities``, ...) and every Newton step is taken in velocity coordinates and mapped
+``v_p``. Position and velocity indices are kept apart (``active_q_index`` /
+``active_v_index``, ...) and every Newton step is taken in velocity coordinates and mapped
 to positions with ``MultibodyPlant.MapVelocityToQDot``, so joints with ``qdot != v`` work too.
 
 * forward kinematics: given ``q_a``, solve ``H(q) = 0`` for ``q_p`` (Newton, rank-aware
@@ -167,16 +167,16 @@ class NumericKinematics:
         self._world = plant.world_frame()
         n_q, n_v = plant.num_positions(), plant.num_velocities()
         self.active_joints = tuple(active_joints)
-        self.active_positions = np.array(
+        self.active_q_index = np.array(
             [self._single_dof(j).position_start() for j in self.active_joints], dtype=int
         )
-        self.active_velocities = np.array(
+        self.active_v_index = np.array(
             [self._single_dof(j).velocity_start() for j in self.active_joints], dtype=int
         )
-        self.passive_positions_index = np.setdiff1d(np.arange(n_q), self.active_positions)
-        self.passive_velocities = np.setdiff1d(np.arange(n_v), self.active_velocities)
+        self.passive_q_index = np.setdiff1d(np.arange(n_q), self.active_q_index)
+        self.passive_v_index = np.setdiff1d(np.arange(n_v), self.active_v_index)
         self.num_active = len(self.active_joints)
-        self.num_passive_velocities = len(self.passive_velocities)
+        self.num_passive_v = len(self.passive_v_index)
         self._closures = [
             (
                 self._body(c.body_A).body_frame(),
@@ -203,7 +203,7 @@ class NumericKinematics:
                 f"{name}: reference positions of shape {q_ref.shape}: expected ({n_q},)"
             )
         self._last = q_ref.copy()
-        self.reference_positions = self.forward(q_ref[self.active_positions], guess=q_ref)
+        self.reference_positions = self.forward(q_ref[self.active_q_index], guess=q_ref)
         self.reference_task = self.task_coordinates(self.reference_positions)
         self._last = self.reference_positions.copy()
 
@@ -345,8 +345,8 @@ class NumericKinematics:
     def type2_measure(self, q) -> float:
         """Inverse condition number of dH/dv_p at ``q`` (type II singularity when 0)."""
         self._set(np.asarray(q, dtype=float))
-        J_p = self._closure_jacobian()[:, self.passive_velocities]
-        return _inverse_condition(J_p, self.num_passive_velocities)
+        J_p = self._closure_jacobian()[:, self.passive_v_index]
+        return _inverse_condition(J_p, self.num_passive_v)
 
     def forward(self, q_a, *, guess=None, check: bool = True) -> np.ndarray:
         """Plant positions q of the closed chain at active positions ``q_a``.
@@ -371,9 +371,9 @@ class NumericKinematics:
                     f"{self.name}: forward kinematics start q = {_fmt(q)} is at a type II "
                     f"singularity (measure {start:.3g} < {max(self.min_type2, 1e-9):g})"
                 )
-        q_a0 = q[self.active_positions].copy()
+        q_a0 = q[self.active_q_index].copy()
         steps = max(1, math.ceil(float(np.max(np.abs(q_a - q_a0))) / self.max_active_step))
-        free = self.passive_velocities
+        free = self.passive_v_index
 
         def residual(q):
             self._set(q)
@@ -384,7 +384,7 @@ class NumericKinematics:
             return self._closure_jacobian()
 
         def solve(q, s):
-            q[self.active_positions] = q_a0 + (q_a - q_a0) * s
+            q[self.active_q_index] = q_a0 + (q_a - q_a0) * s
             return self._newton(q, residual, jacobian, free)
 
         q, norm, reached, ok, m2 = self._continuation(q, steps, solve)
@@ -407,7 +407,7 @@ class NumericKinematics:
 
     def passive_positions(self, q_a) -> np.ndarray:
         """q_p at ``q_a``, in the plant's position order (the ``ActiveJointDynamics`` callback)."""
-        return self.forward(q_a)[self.passive_positions_index]
+        return self.forward(q_a)[self.passive_q_index]
 
     def task_coordinates(self, q) -> np.ndarray:
         """Task coordinates at plant positions ``q``."""
@@ -427,10 +427,10 @@ class NumericKinematics:
     def singularity(self, q) -> SingularityMeasure:
         """Type I and type II measures at plant positions ``q`` (see the module docstring)."""
         K = self.ik_jacobian(q)
-        J_p = K[: self.num_closure_rows, self.passive_velocities]
+        J_p = K[: self.num_closure_rows, self.passive_v_index]
         return SingularityMeasure(
             type1=_inverse_condition(K, self.plant.num_velocities()),
-            type2=_inverse_condition(J_p, self.num_passive_velocities),
+            type2=_inverse_condition(J_p, self.num_passive_v),
         )
 
     def inverse(self, x, *, guess=None) -> np.ndarray:
@@ -493,7 +493,7 @@ class NumericKinematics:
 
     def inverse_active(self, x, *, guess=None) -> np.ndarray:
         """Active positions q_a for task coordinates ``x`` (see :meth:`inverse`)."""
-        return self.inverse(x, guess=guess)[self.active_positions]
+        return self.inverse(x, guess=guess)[self.active_q_index]
 
     # ------------------------------------------------------------------ velocities
     def velocity_map(self, q) -> np.ndarray:
@@ -501,10 +501,8 @@ class NumericKinematics:
         self._set(np.asarray(q, dtype=float))
         J = self._closure_jacobian()
         psi = np.zeros((self.plant.num_velocities(), self.num_active))
-        psi[self.active_velocities] = np.eye(self.num_active)
-        psi[self.passive_velocities] = (
-            -_pinv(J[:, self.passive_velocities]) @ J[:, self.active_velocities]
-        )
+        psi[self.active_v_index] = np.eye(self.num_active)
+        psi[self.passive_v_index] = -_pinv(J[:, self.passive_v_index]) @ J[:, self.active_v_index]
         return psi
 
     def task_jacobian(self, q) -> np.ndarray:
@@ -541,7 +539,7 @@ class NumericKinematics:
         a_task = [bias.translational()[k] for k in self._task_rows]
         if self._has_phi:
             a_task.append(bias.rotational()[2])
-        vdot_p = -_pinv(J_H[:, self.passive_velocities]) @ a_H  # at vdot_a = 0
-        J_task_p = self._task_jacobian_full()[:, self.passive_velocities]
+        vdot_p = -_pinv(J_H[:, self.passive_v_index]) @ a_H  # at vdot_a = 0
+        J_task_p = self._task_jacobian_full()[:, self.passive_v_index]
         self.plant.SetVelocities(ctx, np.zeros(self.plant.num_velocities()))
         return np.array(a_task) + J_task_p @ vdot_p
