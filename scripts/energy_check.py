@@ -5,7 +5,8 @@ velocity, integrates ``vdot_a = ActiveJointDynamics.forward_dynamics(q_a, v_a, 0
 joints from the numeric forward kinematics) with Drake's error-controlled RK3 at accuracy 1e-10
 and reports the drift of kinetic + potential energy, the loop closure and the wall time.
 
-    python scripts/energy_check.py [--mechanism three_rrr] [--duration 5] [--speed 0.2]
+    python scripts/energy_check.py [--mechanism delta] [--duration 1] [--reference] [--start 1.45]
+        [--launch -13] [--speed 0.05]
 """
 
 from __future__ import annotations
@@ -20,6 +21,11 @@ from pydrake.systems.framework import LeafSystem
 from drake_rbfn.description import Mechanism
 
 DURATIONS = {"fivebar": 2.0, "three_rrr": 5.0, "delta": 1.0}  # s
+# Per-mechanism start (every active joint, rad; None: the reference), common launch velocity
+# (rad/s) and random speed (rad/s). With zero torque the Delta falls under gravity from its
+# reference to the margin of its stretched legs in 0.36 s; thrown upward from low arms (1.45 rad,
+# -13 rad/s) it rises and falls back within 1 s clear of the singularities.
+STARTS = {"fivebar": (None, 0.0, 0.2), "three_rrr": (None, 0.0, 0.2), "delta": (1.45, -13.0, 0.05)}
 
 
 class FreeMotion(LeafSystem):
@@ -74,7 +80,10 @@ def run(
     system = FreeMotion(mechanism)
     k = mechanism.kinematics
     rng = np.random.default_rng(seed)
-    q_a0 = k.reference_positions[k.active_q_index] if start is None else np.asarray(start)
+    if start is None:
+        q_a0 = k.reference_positions[k.active_q_index]
+    else:
+        q_a0 = np.broadcast_to(np.asarray(start, dtype=float), (mechanism.num_active,)).copy()
     k.forward(q_a0)
     v_a0 = speed * rng.uniform(-1, 1, mechanism.num_active) + launch
     simulator = Simulator(system)
@@ -135,14 +144,22 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--mechanism", action="append", help="default: all")
     parser.add_argument("--duration", type=float, help="s (default: per mechanism)")
-    parser.add_argument("--speed", type=float, default=0.2, help="rad/s, max initial |v_a|")
-    parser.add_argument("--start", type=float, help="rad, every active joint (default: reference)")
-    parser.add_argument("--launch", type=float, default=0.0, help="rad/s, added to every v_a")
+    parser.add_argument("--speed", type=float, help="rad/s, max initial |v_a| (random part)")
+    parser.add_argument("--start", type=float, help="rad, every active joint")
+    parser.add_argument("--launch", type=float, help="rad/s, added to every v_a")
+    parser.add_argument("--reference", action="store_true", help="start at the reference")
     args = parser.parse_args()
     for name in args.mechanism or list(DURATIONS):
-        start = None if args.start is None else np.full(3, args.start)
+        start, launch, speed = STARTS[name]
+        start = None if args.reference else args.start if args.start is not None else start
+        launch = launch if args.launch is None else args.launch
+        speed = speed if args.speed is None else args.speed
         result = run(
-            name, args.duration or DURATIONS[name], args.speed, start=start, launch=args.launch
+            name,
+            args.duration or DURATIONS[name],
+            speed,
+            start=start,
+            launch=launch,
         )
         print(
             " ".join(
