@@ -203,3 +203,46 @@ def test_delta_platform_only_translates(mechanisms, rng):
         k.plant.SetPositions(k.context, q)
         R = k.plant.GetBodyByName("platform").body_frame().CalcRotationMatrixInWorld(k.context)
         np.testing.assert_allclose(R.matrix(), np.eye(3), atol=1e-12)
+
+
+def test_joints_with_qdot_not_v_use_velocity_coordinates(bar, workspace_states):
+    """The five-bar with elbow 1 a ball joint (roll-pitch-yaw positions, angular-velocity
+    velocities: qdot != v) and its tip closed by a hinge about z (two ball constraints 10 mm
+    apart): the same mechanism, so the kinematics equal the closed form. Newton steps in v are
+    mapped to q with MapVelocityToQDot; adding v to q directly would not converge to 1e-13."""
+    import re
+
+    from drake_rbfn.description import models_dir
+    from drake_rbfn.mechanism import LoopClosure, make_open_chain_plant
+    from drake_rbfn.numeric_kinematics import NumericKinematics, TaskSpec
+
+    text = (models_dir() / "fivebar.urdf").read_text()
+    text = re.sub(
+        r'<joint name="p1" type="continuous">(.*?)<axis xyz="0 0 1"/>\s*'
+        r'<dynamics damping="0"/>\s*</joint>',
+        r'<drake:joint name="p1" type="ball">\1</drake:joint>',
+        text,
+        flags=re.S,
+    ).replace('<robot name="fivebar">', '<robot name="fivebar" xmlns:drake="http://drake.mit.edu">')
+    plant = make_open_chain_plant(text)
+    ball = plant.GetJointByName("p1")
+    assert ball.num_positions() == 3 and type(ball).__name__ == "BallRpyJoint"
+    hinge = [LoopClosure("link12", (0.18, 0, s), "link22", (0.18, 0, s)) for s in (0.01, -0.01)]
+    s0 = workspace_states(1)[0]
+    q0 = bar.plant_positions(s0.q)
+    q_ref = np.zeros(plant.num_positions())
+    for name in ("a1", "a2", "p2"):
+        q_ref[plant.GetJointByName(name).position_start()] = q0[bar.position_index[name]]
+    # roll 0.02 rad and yaw 0.05 rad off the closed configuration: Newton closes it
+    q_ref[ball.position_start()] = 0.02
+    q_ref[ball.position_start() + 2] = q0[bar.position_index["p1"]] + 0.05
+    k = NumericKinematics(
+        plant, hinge, ["a1", "a2"], TaskSpec("link12", (0.18, 0.0, 0.0), ("x", "y")), q_ref
+    )
+    J_H = k.ik_jacobian(k.reference_positions)[: k.num_closure_rows]
+    sv = np.linalg.svd(J_H, compute_uv=False)
+    assert plant.num_velocities() - int(np.sum(sv > 1e-9 * sv[0])) == 2  # still a five-bar
+    for s in workspace_states(10):
+        q = k.forward(s.q)
+        np.testing.assert_allclose(k.task_coordinates(q), s.p, rtol=0, atol=1e-13)
+        np.testing.assert_allclose(k.inverse_active(s.p), s.q, rtol=0, atol=1e-12)
