@@ -246,3 +246,14 @@ def test_joints_with_qdot_not_v_use_velocity_coordinates(bar, workspace_states):
         q = k.forward(s.q)
         np.testing.assert_allclose(k.task_coordinates(q), s.p, rtol=0, atol=1e-13)
         np.testing.assert_allclose(k.inverse_active(s.p), s.q, rtol=0, atol=1e-12)
+
+
+def test_fivebar_joint_motion_equals_the_closed_form(bar, fivebar_mechanism, workspace_states, rng):
+    k = fivebar_mechanism.kinematics
+    for s in workspace_states(10):
+        pdot, pddot = rng.uniform(-0.3, 0.3, 2), rng.uniform(-3.0, 3.0, 2)  # m/s, m/s^2
+        q_a, v_a, vdot_a = bar.kinematics.joint_motion(s.p, pdot, pddot)
+        q, v, vdot = k.joint_motion(s.p, pdot, pddot)
+        np.testing.assert_allclose(q[k.active_q_index], q_a, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(v, v_a, rtol=0, atol=1e-11)  # |v_a| ~ 3 rad/s
+        np.testing.assert_allclose(vdot, vdot_a, rtol=0, atol=1e-10)  # |vdot_a| ~ 50 rad/s^2

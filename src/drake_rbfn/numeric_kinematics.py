@@ -495,6 +495,23 @@ class NumericKinematics:
         """Active positions q_a for task coordinates ``x`` (see :meth:`inverse`)."""
         return self.inverse(x, guess=guess)[self.active_q_index]
 
+    def joint_motion(self, x, xdot, xddot, *, guess=None):
+        """Active-joint motion ``(q, v_a, vdot_a)`` of a task motion ``(x, xdot, xddot)``.
+
+        ``q`` (plant positions) from :meth:`inverse`, then ``v_a = J_x^-1 xdot`` and
+        ``vdot_a = J_x^-1 (xddot - Jdot_x v_a)``; needs as many task coordinates as actuators.
+        """
+        if self.num_task != self.num_active:
+            raise ValueError(
+                f"{self.name}: {self.num_task} task coordinates for {self.num_active} "
+                "actuators: joint_motion needs a square task Jacobian"
+            )
+        q = self.inverse(x, guess=guess)
+        J = self.task_jacobian(q)
+        v_a = np.linalg.solve(J, np.asarray(xdot, dtype=float))
+        vdot_a = np.linalg.solve(J, np.asarray(xddot, dtype=float) - self.task_bias(q, v_a))
+        return q, v_a, vdot_a
+
     # ------------------------------------------------------------------ velocities
     def velocity_map(self, q) -> np.ndarray:
         """Psi = dv/dv_a (num_velocities x num_active) at closed plant positions ``q``."""
