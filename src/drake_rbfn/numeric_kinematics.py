@@ -203,6 +203,7 @@ class NumericKinematics:
                 f"{name}: reference positions of shape {q_ref.shape}: expected ({n_q},)"
             )
         self._last = q_ref.copy()
+        self._predictor = None
         self.reference_positions = self.forward(q_ref[self.active_q_index], guess=q_ref)
         self.reference_task = self.task_coordinates(self.reference_positions)
         self._last = self.reference_positions.copy()
@@ -300,7 +301,9 @@ class NumericKinematics:
         norm = float(np.max(np.abs(r)))
         measure = 0.0
         for _ in range(self.max_iterations):
-            pinv, measure = _pinv_and_measure(jacobian(q)[:, free], len(free))
+            J = jacobian(q)
+            pinv, measure = _pinv_and_measure(J[:, free], len(free))
+            self._newton_last = (J, pinv)
             dv = -pinv @ r
             for _ in range(8):
                 q_new = self._step(q, dv, free)
@@ -383,11 +386,19 @@ class NumericKinematics:
             self._set(q)
             return self._closure_jacobian()
 
+        predictor = self._predictor if guess is None and steps == 1 else None
+
         def solve(q, s):
             q[self.active_q_index] = q_a0 + (q_a - q_a0) * s
+            if predictor is not None and s == 1.0:
+                # first-order prediction from the previous solution's Jacobian:
+                # dv_p = -J_p^+ J_a dq_a (active joints are one-DoF, qdot = v)
+                J_a, pinv = predictor
+                q = self._step(q, -pinv @ (J_a @ (q_a - q_a0)), free)
             return self._newton(q, residual, jacobian, free)
 
         q, norm, reached, ok, m2 = self._continuation(q, steps, solve)
+        J, pinv = self._newton_last
         if not ok:
             raise ValueError(
                 f"{self.name}: q_a = {_fmt(q_a)} cannot be assembled: Newton left "
@@ -403,6 +414,7 @@ class NumericKinematics:
                     f"(measure {m2:.3g} < min_type2 {self.min_type2:g})"
                 )
         self._last = q.copy()
+        self._predictor = (J[:, self.active_v_index], pinv)
         return q
 
     def passive_positions(self, q_a) -> np.ndarray:
