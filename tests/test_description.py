@@ -217,3 +217,24 @@ def test_active_positions_of_the_wrong_size():
     k = Mechanism.load("delta").kinematics
     with pytest.raises(ValueError, match=r"q_a = \[0.1, 0.2\]: expected 3 finite numbers"):
         k.forward([0.1, 0.2])
+
+
+def test_repeated_active_joint(tmp_path):
+    path = _write(
+        tmp_path, FIVEBAR_YAML.replace("active_joints: [a1, a2]", "active_joints: [a1, a1]")
+    )
+    with pytest.raises(ValueError, match=r"active_joints = \['a1', 'a1'\]: expected distinct"):
+        Mechanism.load(path)
+
+
+def test_missing_urdf(tmp_path):
+    path = tmp_path / "robot.yaml"
+    path.write_text(FIVEBAR_YAML + "urdf: nowhere.urdf\n")
+    with pytest.raises(ValueError, match="urdf = .*nowhere.urdf' does not exist"):
+        Mechanism.load(path)
+
+
+def test_reference_with_the_wrong_number_of_values(tmp_path):
+    path = _write(tmp_path, FIVEBAR_YAML.replace("  p2: [1.928251]", "  p2: [1.928251, 0.0]"))
+    with pytest.raises(ValueError, match=r"reference_positions.p2 = \[1.928251, 0.0\]: expected 1"):
+        Mechanism.load(path)

@@ -158,6 +158,10 @@ class Mechanism:
         joints = _joint_names(plant)
         if not description.active_joints:
             raise ValueError(f"{where}: active_joints is empty: expected the actuated joints")
+        if len(set(description.active_joints)) != len(description.active_joints):
+            raise ValueError(
+                f"{where}: active_joints = {description.active_joints}: expected distinct joints"
+            )
         for name in description.active_joints:
             if name not in joints:
                 raise ValueError(
