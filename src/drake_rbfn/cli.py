@@ -35,6 +35,7 @@ def _cmd_demo(args) -> int:
 def _cmd_reproduce(args) -> int:
     from .reproduce import reproduce
 
+    _check_jobs(args.jobs)
     start = time.perf_counter()
     try:
         summary = reproduce(args.out, plant=args.plant, jobs=args.jobs,
@@ -48,8 +49,15 @@ def _cmd_reproduce(args) -> int:
     return 0
 
 
+def _check_jobs(jobs: int | None) -> None:
+    if jobs is not None and jobs < 1:
+        raise ValueError(f"--jobs {jobs}: expected at least 1")
+
+
 def _cmd_compare(args) -> int:
     from .compare import compare
+
+    _check_jobs(args.jobs)
 
     start = time.perf_counter()
     try:
@@ -318,6 +326,13 @@ def main(argv: list[str] | None = None) -> int:
     except ValueError as error:  # bad input: one line, no traceback
         print(f"drake-rbfn: error: {error}", file=sys.stderr)
         return 2
+    except RuntimeError as error:  # a run that blew up: where, not the traceback
+        from .simulate import SimulationDivergedError
+
+        if not isinstance(error, SimulationDivergedError):
+            raise
+        print(f"drake-rbfn: error: {error}", file=sys.stderr)
+        return 1
 
 
 if __name__ == "__main__":

@@ -7,7 +7,8 @@ The paper's six cases live in ``scenarios/*.yaml`` (installed with the package):
 
     linear_ctc, linear_weights, linear_full, circle_ctc, circle_weights, circle_full
     (+ linear_full_printed_start: the linear case from the start point as printed, see
-    SCENARIO.md)
+    docs/scenario.md#linear-path; linear_rbfn_tuned, circle_rbfn_tuned: networks on the desired
+    motion with the gradient law, see their comments)
 
 ``load_scenario("circle_full")`` or ``load_scenario("path/to/case.yaml")``.
 """
@@ -19,6 +20,7 @@ from importlib import resources
 from pathlib import Path
 
 import numpy as np
+import yaml
 from pydrake.common.yaml import yaml_dump_typed, yaml_load_typed
 from pydrake.systems.analysis import SimulatorConfig
 
@@ -138,10 +140,24 @@ def load_named_yaml(schema, name_or_path, folder: Path, what: str, *, text: str 
     source = {"data": text} if text is not None else {"filename": str(path)}
     try:
         loaded = yaml_load_typed(schema=schema, defaults=schema(), **source)
+    except yaml.YAMLError as error:  # a syntax error (pydrake reads the YAML with PyYAML)
+        raise ValueError(f"{path or 'YAML text'}: {_yaml_syntax(error)}") from None
     except (RuntimeError, ValueError, TypeError) as error:
         message = " ".join(str(error).split())
         raise ValueError(f"{path.name}: {message}" if path else message) from None
     return loaded, path
+
+
+def _yaml_syntax(error: yaml.YAMLError) -> str:
+    """A YAML syntax error as one line: where, what, and what it was in."""
+    mark = getattr(error, "problem_mark", None)
+    if mark is None:
+        return "YAML syntax error: " + " ".join(str(error).split())
+    text = f"YAML syntax error at line {mark.line + 1}, column {mark.column + 1}: {error.problem}"
+    context, start = getattr(error, "context", None), getattr(error, "context_mark", None)
+    if context and start is not None:
+        text += f" ({context} from line {start.line + 1}, column {start.column + 1})"
+    return text
 
 
 def scenario_to_yaml(scenario: Scenario) -> str:
@@ -208,7 +224,20 @@ def validate_scenario(s: Scenario) -> None:
         if len(getattr(c, name)) != 2:
             raise ValueError(f"controller.{name} = {getattr(c, name)!r}: expected 2 values")
     if c.kind != "ctc":
-        c.rbfn.validate(2)
+        try:
+            c.rbfn.validate(2)
+        except ValueError as error:
+            raise ValueError(f"controller.rbfn: {error}") from None
+    if c.kind == "rbfn_weights":
+        # the kind decides what adapts: a centre or width setting would be silently unused
+        for name in ("learning_rate_centres", "learning_rate_sigmas", "leakage_centres",
+                     "leakage_sigmas"):
+            value = getattr(c.rbfn, name)
+            if np.any(np.asarray(value, dtype=float) != 0):
+                raise ValueError(
+                    f"controller.rbfn.{name} = {value!r} but controller.kind = 'rbfn_weights' "
+                    "fixes the centres and widths: set it to 0 or kind to 'rbfn_full'"
+                )
     p = s.plant
     _positive(p.time_step_s, "plant.time_step_s")
     _positive(p.com_scale, "plant.com_scale")
