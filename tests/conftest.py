@@ -2,6 +2,10 @@
 
 from __future__ import annotations
 
+import importlib
+import importlib.util
+import os
+import shutil
 from dataclasses import dataclass
 
 import numpy as np
@@ -14,6 +18,37 @@ CIRCLE_RADIUS = 0.05  # m
 SAMPLE_RADIUS = 0.06  # m, a disc slightly larger than the circle
 MAX_SPEED = 3.0  # rad/s, random active velocities in [-MAX_SPEED, MAX_SPEED]
 SEED = 20140137  # fixed seed: Neurocomputing 137 (2014)
+
+
+def in_ci() -> bool:
+    """True when the environment variable CI is set (the CI runner sets CI=true)."""
+    return os.environ.get("CI", "").strip().lower() not in ("", "0", "false", "no")
+
+
+def require(what: str, found, hint: str):
+    """``found`` if it is truthy; else fail the test under CI, skip it elsewhere.
+
+    CI installs every tool the tests use (``.ci/run``), so there a missing one is an error of
+    the environment and must not pass as a skip.
+    """
+    if found:
+        return found
+    message = f"{what} is not available ({hint})"
+    if in_ci():
+        pytest.fail(f"{message}; CI is set, so a missing tool fails the run", pytrace=False)
+    pytest.skip(message)
+
+
+def require_tool(name: str, *, hint: str, path: str | None = None) -> str:
+    """The executable ``name`` (``path`` if given, else found on PATH), as :func:`require`."""
+    return require(f"the program {name!r}", path if path is not None else shutil.which(name),
+                   hint)
+
+
+def require_module(name: str, *, hint: str):
+    """The imported Python package ``name``, as :func:`require`."""
+    require(f"the Python package {name!r}", importlib.util.find_spec(name) is not None, hint)
+    return importlib.import_module(name)
 
 
 @dataclass(frozen=True)

@@ -12,8 +12,8 @@ the file offline, the test seeks the recording's playback to two times half a la
 * the end-effector trace (green) has been drawn up to the current time and not beyond it.
 
 Run for both ways of recording: the SAP plant's live MeshcatVisualizer, and the reduced plant
-replayed on a visual-only plant. Skipped only when Chromium is not installed (``.ci/run``
-installs Debian's ``chromium``).
+replayed on a visual-only plant. Skipped only when Chromium is not installed, and then only
+outside CI (``.ci/run`` installs Debian's ``chromium``; with CI set a missing one fails).
 """
 
 from __future__ import annotations
@@ -24,6 +24,7 @@ import re
 import numpy as np
 import pytest
 
+from conftest import require_tool
 from drake_rbfn import FiveBar, load_scenario
 from drake_rbfn.visualization import LINE_HEIGHT_M, animate, mechanism_points
 from headless_chromium import HeadlessChromium, find_chromium
@@ -55,10 +56,8 @@ PROJECT = """(() => {
 
 @pytest.fixture(scope="module")
 def chromium() -> str:
-    path = find_chromium()
-    if path is None:
-        pytest.skip("Chromium is not installed (apt-get install chromium; .ci/run does)")
-    return path
+    return require_tool("chromium", path=find_chromium() or "",
+                        hint="apt-get install chromium; .ci/run does")
 
 
 @pytest.fixture(scope="module", params=["sap", "reduced"])

@@ -18,6 +18,8 @@ import nbformat
 import pytest
 from nbclient import NotebookClient
 
+from conftest import in_ci, require_tool
+
 NOTEBOOK_DIR = Path(__file__).resolve().parents[1] / "notebooks"
 NOTEBOOKS = sorted(NOTEBOOK_DIR.glob("*.ipynb"))
 CELL_TIMEOUT_S = 600
@@ -67,6 +69,8 @@ def test_runs_top_to_bottom(path, tmp_path, monkeypatch):
     assert "Traceback" not in text
     if path.stem == "01_reproduce_paper":
         svgs = outputs(nb, "image/svg+xml")
+        if in_ci():  # CI installs Graphviz: there the SVG branch must run
+            require_tool("dot", hint="apt-get install graphviz; .ci/run does")
         if shutil.which("dot"):
             assert len(svgs) == 2 and all("RbfnBank" in s or "ComputedTorque" in s for s in svgs)
         else:  # without Graphviz the notebook says how to install it and goes on

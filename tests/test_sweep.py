@@ -18,6 +18,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from conftest import require_module
 from drake_rbfn import cli, load_scenario
 from drake_rbfn.simulate import SimulationAbortedError, simulate
 from drake_rbfn.sweep import (
@@ -255,7 +256,7 @@ def test_two_local_workers_give_identical_metrics(reference, small_spec, tmp_pat
 
 
 def test_dask_local_cluster_gives_identical_metrics(reference, small_spec, tmp_path):
-    distributed = pytest.importorskip("distributed")
+    distributed = require_module("distributed", hint="pip install '.[dask]'; .ci/run does")
     with (
         distributed.LocalCluster(
             n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1",

@@ -6,11 +6,10 @@ commands, the files they write and the geometry behind the camera.
 
 from __future__ import annotations
 
-import shutil
-
 import numpy as np
 import pytest
 
+from conftest import require_tool
 from drake_rbfn import FiveBar, build_diagram, load_scenario, simulate
 from drake_rbfn.cli import main
 from drake_rbfn.systems.rbfn_bank import RbfnBank, RbfnConfig
@@ -24,7 +23,14 @@ from drake_rbfn.visualization import (
     write_case_animations,
 )
 
-needs_dot = pytest.mark.skipif(shutil.which("dot") is None, reason="Graphviz's dot missing")
+
+@pytest.fixture
+def graphviz_dot() -> str:
+    """Graphviz's ``dot``: skipped without it, failed without it under CI."""
+    return require_tool("dot", hint="apt-get install graphviz; .ci/run does")
+
+
+needs_dot = pytest.mark.usefixtures("graphviz_dot")
 
 
 @needs_dot
