@@ -51,8 +51,8 @@ def test_network_output_cancels_a_constant_disturbance(sign_runs):
     late = r.t >= LATE_S
     y = r.tau_parts["tau_rbfn"][late]
     # Measured |y - d| <= 2e-6 N m for t >= 1 s (the PD term supplies the rest, K |r|). 1 % of
-    # |d| leaves margin; a negated output drives y to the other sign (|y - d| ~ 0.8 N m or the
-    # leakage bound), a network that does not adapt stays at ~0.1 N m.
+    # |d| leaves margin. A negated output in the diagram drives y to the leakage bound with the
+    # wrong sign (measured -0.99 N m for d = +0.4); a network that does not adapt stays ~0.1 N m.
     np.testing.assert_allclose(y, np.broadcast_to(DISTURBANCE_NM, y.shape), rtol=0, atol=4e-3)
 
 
@@ -131,19 +131,21 @@ def test_lyapunov_identity_of_the_proposed_controller(com_scale):
     t = result.t
     assert t[1] - t[0] == pytest.approx(LYAPUNOV_LOG_S, rel=1e-9)
     assert V[0] > 1e-2  # the start 5 mm off the circle, at rest: V(0) = 0.043 J
-    # dV/dt = -r^T K r <= 0 at every sample (round-off allowance 1e-12 V(0))
-    assert np.all(np.diff(V) <= 1e-12 * V[0])
     # Trapezoid rule on grids h, 2h, 4h. Its error is c h^2 + O(h^4) (Euler-Maclaurin); the
     # ratio of successive differences is 4 when the h^2 term dominates (measured 3.985), and
     # then (I_h - I_2h) / 3 estimates I - I_h. With it the remainder is the h^4 term,
     # -4 h^4 / 720 [f''']_0^T, ~4 (lambda h)^2 / 60 of the h^2 term for r^T K r decaying at
     # lambda ~ 2 K / Ma ~ 1.2e3 1/s: ~1e-3 x 1.2e-3 V(0) ~ 1.2e-6 V(0) (measured 1.2e-6 and
     # 1.5e-6 V(0)), far above the integrator's 1e-10. The tolerance 1e-5 V(0) is 7x that;
-    # a 10 % nominal COM mismatch leaves 3.4e-4 V(0), K and Lambda swapped 5 V(0).
+    # a 10 % nominal COM mismatch leaves 3.5e-4 V(0), K and Lambda swapped ~4 V(0).
     I_h, I_2h, I_4h = (np.trapezoid(f[::k], t[::k]) for k in (1, 2, 4))
     assert 3.5 < (I_2h - I_4h) / (I_h - I_2h) < 4.5
     integral = I_h + (I_h - I_2h) / 3
-    assert abs(V[-1] - V[0] + integral) <= 1e-5 * V[0], (V[0], V[-1], integral)
+    residual = V[-1] - V[0] + integral
+    assert abs(residual) <= 1e-5 * V[0], f"V(0) = {V[0]:.6g}, residual {residual / V[0]:.3g} V(0)"
+    # and dV/dt = -r^T K r <= 0: V never rises between samples (round-off allowance 1e-12 V(0))
+    rise = np.diff(V).max()
+    assert rise <= 1e-12 * V[0], f"V rises by {rise:.3g} (V(0) = {V[0]:.6g})"
 
 
 # ---------------------------------------------------------------------------------------------
