@@ -178,6 +178,8 @@ def test_exact_model_ctc_error_is_first_order_in_the_sap_step():
         errors.append(np.hypot(m["x"], m["y"]))
     slope = np.polyfit(np.log(STEPS_S), np.log(errors), 1)[0]
     # Measured 1.1e-5 m at 1 ms and slope 0.998 (pairwise 0.998, 0.999). A second-order step
-    # would give 2; an inexact cancellation (any model error) an h-independent floor, slope -> 0.
+    # would give 2; an inexact cancellation adds an h-independent part: with the nominal COM
+    # scale 0.9 (true 1.0) it partly cancels the step error here, errors 9.0e-6, 3.6e-6,
+    # 1.5e-6 m and slope 1.29 (measured), outside the band.
     assert 0.9 < slope < 1.1, (slope, errors)
     assert errors[0] < 3e-5
