@@ -22,8 +22,8 @@ controller:
     initial_weight: 0.0       # N m
     bias_unit: true
     learning_rate_weights: [1000.0, 1000.0]  # Gamma_W
-    learning_rate_centres: [10.0, 10.0]  # Gamma_c (scripts/full_tuning_study.py)
-    learning_rate_sigmas: [10.0, 10.0]   # Gamma_sigma
+    learning_rate_centres: [100.0, 100.0]  # Gamma_c (scripts/full_tuning_study.py)
+    learning_rate_sigmas: [100.0, 100.0]   # Gamma_sigma
     leakage_weights: 0.001    # kappa_W
     leakage_centres: 0.01     # kappa_c, towards the initial lattice
     leakage_sigmas: 0.01      # kappa_sigma, towards the initial widths

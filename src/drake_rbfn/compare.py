@@ -38,11 +38,13 @@ COMPARISON_CASES = (
     "linear_weights",
     "linear_full",
     "linear_rbfn_tuned",
+    "linear_rbfn_tuned_full",
     "linear_slotine_li",
     "circle_ctc",
     "circle_weights",
     "circle_full",
     "circle_rbfn_tuned",
+    "circle_rbfn_tuned_full",
     "circle_slotine_li",
 )
 """The scenarios ``compare`` runs (names of ``scenarios/*.yaml``)."""
