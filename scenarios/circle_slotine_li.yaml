@@ -11,7 +11,10 @@ duration_s: 10.0
 controller:
   kind: slotine_li
   Lambda: [6.0, 6.0]          # 1/s, the paper's (as circle_full)
-  K: [15.0, 15.0]             # N m s/rad, the paper's (as circle_full)
+  # N m s/rad: joint 2's gain lowered from the paper's 15, as in circle_rbfn_tuned: the start
+  # torque K r(0), r(0) ~ -v_d(0) from rest, was 16.4 N m (2.1 x CTC's peak); with 8 it is
+  # 8.8 N m (1.12 x) and the RMS error norm 0.127 mm instead of 0.106 mm
+  K: [15.0, 8.0]
   slotine_li:
     # 1/J, Gamma = this x diag(box half-width^2). Study on the SAP plant (window RMS e_X, e_Y):
     # circle 0 / 1 / 10 / 100 / 1000 -> 2.85,2.66 / 0.79,0.76 / 0.17,0.21 / 0.048,0.095 /
