@@ -56,12 +56,13 @@ class DiagramHandles:
 
 def make_path(scenario: Scenario):
     t = scenario.trajectory
+    f = t.speed_factor  # p_f(t) = p_1(f t)
     if t.kind == "linear":
-        return LinearPath(start=t.start_m, end=t.end_m, duration_s=t.travel_time_s)
+        return LinearPath(start=t.start_m, end=t.end_m, duration_s=t.travel_time_s / f)
     return CirclePath(
         center=t.center_m,
         radius_m=t.radius_m,
-        angular_rate_rad_s=t.angular_rate_rad_s,
+        angular_rate_rad_s=t.angular_rate_rad_s * f,
         phase_rad=t.phase_rad,
     )
 

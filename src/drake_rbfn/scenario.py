@@ -53,6 +53,11 @@ class TrajectoryConfig:
     radius_m: float = 0.05  # m
     angular_rate_rad_s: float = math.pi  # rad/s
     phase_rad: float = math.pi / 2  # rad, angle of p_d(0) about the centre
+    # path speed f > 0: the same path run f times as fast, p_f(t) = p_1(f t) (the circle's
+    # angular rate x f, the line's travel time / f). duration_s, the simulated time, is not
+    # changed: to run the same motion time-scaled, set duration_s / f with it (the robustness
+    # sweep does, scenarios/sweeps/robustness.yaml)
+    speed_factor: float = 1.0
 
 
 @dataclass
@@ -207,6 +212,7 @@ def validate_scenario(s: Scenario) -> None:
     _pair(s.initial_point_m, "initial_point_m")
     _positive(t.travel_time_s, "trajectory.travel_time_s")
     _positive(t.radius_m, "trajectory.radius_m")
+    _positive(t.speed_factor, "trajectory.speed_factor")
     if not np.isfinite(t.angular_rate_rad_s):
         raise ValueError(f"trajectory.angular_rate_rad_s = {t.angular_rate_rad_s!r}: not finite")
     _positive(s.duration_s, "duration_s")

@@ -45,6 +45,7 @@ class Run:
     base_yaml: str
     settings: dict  # path -> value set on the base
     name: str = ""  # the scenario's name: ``<sweep>-<run_id>``
+    axes: tuple[str, ...] = ()  # the one-at-a-time axes it lies on (the nominal: all)
 
     def scenario(self) -> Scenario:
         return _scenario(self.base_yaml, self.settings, self.name)
@@ -78,10 +79,50 @@ def _values(p: Parameter, where: str) -> list:
             raise ValueError(
                 f"{where} {p.path}: range.spacing = {r.spacing!r}: expected 'linear' or 'log'"
             )
-        return [float(f"{v:.12g}") for v in raw]  # 0.6, not 0.6000000000000001
+        return [_tidy_number(v) for v in raw]  # 0.6, not 0.6000000000000001
     if not p.values:
         raise ValueError(f"{where} {p.path}: no values (give values or range)")
     return [_plain(v) for v in p.values]
+
+
+class _BaseValue:
+    """A one-at-a-time axis not varied in a point: the base scenario's value."""
+
+    def __repr__(self) -> str:
+        return "<base value>"
+
+
+_BASE = _BaseValue()
+
+
+def _from_base(path: str, cls: type, value, base_value, relative: bool):
+    """``(setting, recorded)`` of a value that depends on the base: its own value (``_BASE``)
+    or, when ``relative``, the base's value times ``value``. A per-joint list with equal
+    entries is recorded as one number (what a number means for such a field)."""
+    if value is _BASE:
+        setting = copy.copy(base_value)
+    elif relative:
+        if cls not in (float, int, list[float]):
+            raise ValueError(f"{path}: relative values need a numeric field, not {cls}")
+        factor = _coerce(path, list[float] if cls == list[float] else float, value, base_value)
+        if cls == list[float]:
+            if len(factor) != len(base_value):
+                raise ValueError(
+                    f"{path} = {value!r}: a relative list needs {len(base_value)} factors")
+            product = [_tidy_number(b * f) for b, f in zip(base_value, factor, strict=True)]
+        else:
+            product = _tidy_number(base_value * factor)
+        setting = _coerce(path, cls, product, base_value)
+    else:
+        return None
+    recorded = setting
+    if cls == list[float] and setting and all(v == setting[0] for v in setting):
+        recorded = float(setting[0])
+    return setting, recorded
+
+
+def _tidy_number(x: float) -> float:
+    return float(f"{x:.12g}")  # 6.4, not 6.4000000000000004
 
 
 def _draw(p: RandomParameter, rng: np.random.Generator):
@@ -136,10 +177,38 @@ def run_id(base_yaml: str, settings: dict, divergence: DivergenceConfig) -> str:
     return hashlib.sha256(text.encode()).hexdigest()[:12]
 
 
+def _axis_points(axis: Parameter, where: str) -> list[dict]:
+    """An axis's points: path -> value for the axis and its zips, the k-th values together."""
+    zips = getattr(axis, "zip_with", [])
+    columns = [_values(axis, where)] + [_values(z, f"{where} zip") for z in zips]
+    if any(len(c) != len(columns[0]) for c in columns):
+        raise ValueError(
+            f"{where} {axis.path}: zip_with needs as many values as the axis "
+            f"({[len(c) for c in columns]})"
+        )
+    names = [axis.path] + [z.path for z in zips]
+    return [dict(zip(names, point, strict=True)) for point in zip(*columns, strict=True)]
+
+
+def _one_at_a_time_points(spec: SweepSpec) -> list[tuple[dict, tuple[str, ...]]]:
+    """``(point, (axis,))`` for each value of each one-at-a-time axis, the other axes' paths
+    at ``_BASE``; ``[({}, ())]`` when there are none."""
+    if not spec.one_at_a_time:
+        return [({}, ())]
+    everything = [p for axis in spec.one_at_a_time
+                  for p in [axis.path, *(z.path for z in axis.zip_with)]]
+    points = []
+    for axis in spec.one_at_a_time:
+        for varied in _axis_points(axis, "one_at_a_time"):
+            points.append(({p: varied.get(p, _BASE) for p in everything}, (axis.path,)))
+    return points
+
+
 def expand(spec: SweepSpec) -> list[Run]:
     """The spec's runs, validated: sample-major, then the grid (last axis fastest), then the
-    bases. Identical runs (equal scenarios) appear once. ``ValueError`` names a bad path,
-    value or scenario field."""
+    one-at-a-time points (axis by axis), then the bases. Identical runs (equal scenarios, e.g.
+    the nominal point of each one-at-a-time axis) appear once. ``ValueError`` names a bad
+    path, value or scenario field."""
     paths = varied_paths(spec)
     fixed = [s.path for s in spec.fixed]
     for path in dict.fromkeys(paths + fixed):
@@ -158,16 +227,10 @@ def expand(spec: SweepSpec) -> list[Run]:
                 f"({', '.join(result_columns[2:-1])})"
             )
 
-    axes = []
-    for axis in spec.grid:
-        columns = [_values(axis, "grid")] + [_values(z, "grid zip") for z in axis.zip_with]
-        if any(len(c) != len(columns[0]) for c in columns):
-            raise ValueError(
-                f"grid {axis.path}: zip_with needs as many values as the axis "
-                f"({[len(c) for c in columns]})"
-            )
-        names = [axis.path] + [z.path for z in axis.zip_with]
-        axes.append([dict(zip(names, point, strict=True)) for point in zip(*columns, strict=True)])
+    axes = [_axis_points(axis, "grid") for axis in spec.grid]
+    single = _one_at_a_time_points(spec)
+    relative = {p.path for axis in [*spec.grid, *spec.one_at_a_time]
+                for p in [axis, *axis.zip_with] if p.relative}
     rs = spec.random
     if not (isinstance(rs.num, int) and rs.num >= 0):
         raise ValueError(f"random.num = {rs.num!r}: expected an int >= 0")
@@ -184,28 +247,41 @@ def expand(spec: SweepSpec) -> list[Run]:
         unnamed.name = ""
         bases[base_name] = (base, scenario_to_yaml(unnamed), unnamed)
     runs: dict[str, Run] = {}
-    for sample in samples:
-        for point in itertools.product(*axes) if axes else [()]:
-            params = dict(sample)
-            for part in point:
-                params.update(part)
-            # column order; numbers as their field's type (a number for a list field stays one)
-            params = {path: _normalised(path, types[path], params[path]) for path in paths}
-            for base_name, (base, base_yaml, scratch) in bases.items():
-                settings = {
-                    s.path: _coerce(s.path, types[s.path], _plain(s.value), _get(base, s.path))
-                    for s in spec.fixed
-                }
-                for path, value in params.items():
-                    settings[path] = _coerce(path, types[path], value, _get(base, path))
-                # every run sets the same fields: the scratch copy holds no earlier run's value
-                for path, value in settings.items():
-                    _set(scratch, path, copy.copy(value))
-                try:
-                    validate_scenario(scratch)
-                except ValueError as error:
-                    raise ValueError(f"run {base_name} {json.dumps(params)}: {error}") from None
-                rid = run_id(base_yaml, settings, divergence)
-                name = f"{spec.name or 'sweep'}-{rid}"
-                runs.setdefault(rid, Run(rid, base_name, params, base_yaml, settings, name))
+    for sample, point, (alone, on_axes) in itertools.product(
+        samples, itertools.product(*axes) if axes else [()], single
+    ):
+        raw = {**sample, **alone}
+        for part in point:
+            raw.update(part)
+        # column order; numbers as their field's type (a number for a list field stays one)
+        given = {path: raw[path] if raw[path] is _BASE or path in relative
+                 else _normalised(path, types[path], raw[path]) for path in paths}
+        for base_name, (base, base_yaml, scratch) in bases.items():
+            settings = {
+                s.path: _coerce(s.path, types[s.path], _plain(s.value), _get(base, s.path))
+                for s in spec.fixed
+            }
+            params = {}
+            for path, value in given.items():
+                current = _get(base, path)
+                derived = _from_base(path, types[path], value, current, path in relative)
+                if derived is None:
+                    settings[path] = _coerce(path, types[path], value, current)
+                    params[path] = value
+                else:
+                    settings[path], params[path] = derived
+            # every run sets the same fields: the scratch copy holds no earlier run's value
+            for path, value in settings.items():
+                _set(scratch, path, copy.copy(value))
+            try:
+                validate_scenario(scratch)
+            except ValueError as error:
+                raise ValueError(f"run {base_name} {json.dumps(params)}: {error}") from None
+            rid = run_id(base_yaml, settings, divergence)
+            name = f"{spec.name or 'sweep'}-{rid}"
+            if rid not in runs:
+                runs[rid] = Run(rid, base_name, params, base_yaml, settings, name, on_axes)
+            elif not set(on_axes) <= set(runs[rid].axes):  # the nominal, again
+                runs[rid] = dataclasses.replace(
+                    runs[rid], axes=tuple(dict.fromkeys(runs[rid].axes + on_axes)))
     return list(runs.values())

@@ -34,11 +34,14 @@ class Range:
 
 @dataclass
 class Parameter:
-    """One scenario field and its values: ``values``, or a ``range``."""
+    """One scenario field and its values: ``values``, or a ``range``. ``relative``: each value
+    multiplies the base scenario's own value (a numeric field), so that bases with different
+    values (e.g. durations) are scaled alike; the table records the product."""
 
     path: str = ""  # dotted Scenario field, e.g. plant.com_scale
     values: list[Value] = field(default_factory=list)
     range: Range | None = None
+    relative: bool = False
 
 
 @dataclass
@@ -100,12 +103,16 @@ class PlotConfig:
 
 @dataclass
 class SweepSpec:
-    """A batch of runs: bases x random samples x the grid (see the module docstring)."""
+    """A batch of runs: bases x random samples x the grid x the one-at-a-time points (see the
+    module docstring)."""
 
     name: str = ""  # defaults to the file's stem
     bases: list[str] = field(default_factory=lambda: ["circle_full"])  # names or YAML paths
     fixed: list[Setting] = field(default_factory=list)
     grid: list[Axis] = field(default_factory=list)
+    # each axis varied alone, every other one (and its zips) at the base scenario's value; the
+    # union over the axes, the nominal point (every axis at the base's value) once
+    one_at_a_time: list[Axis] = field(default_factory=list)
     random: RandomSamples = field(default_factory=RandomSamples)
     divergence: DivergenceConfig = field(default_factory=DivergenceConfig)
     plot: PlotConfig = field(default_factory=PlotConfig)
@@ -236,9 +243,10 @@ def _plain(value):
 
 
 def varied_paths(spec: SweepSpec) -> list[str]:
-    """The varied fields, in column order: grid axes (and their zips), then random ones."""
+    """The varied fields, in column order: grid axes (and their zips), the one-at-a-time
+    axes (and theirs), then random ones."""
     paths = []
-    for axis in spec.grid:
+    for axis in [*spec.grid, *spec.one_at_a_time]:
         paths.append(axis.path)
         paths.extend(z.path for z in axis.zip_with)
     paths.extend(p.path for p in spec.random.parameters)

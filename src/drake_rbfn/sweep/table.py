@@ -176,6 +176,8 @@ class SweepTable:
     lost: list[tuple[str, str]] = field(default_factory=list)  # (run_id, error)
     total: int = 0  # runs in the spec
     path: Path | None = None  # results.csv, when written
+    axes: dict[str, tuple[str, ...]] = field(default_factory=dict)  # run_id -> its
+    # one-at-a-time axes (the nominal run: every axis); empty without one_at_a_time
 
     @property
     def params(self) -> list[str]:
@@ -210,4 +212,54 @@ def _table(spec: SweepSpec, runs: "list[Run]", store, lost, path) -> SweepTable:
         if r.run_id in latest:
             raw = latest[r.run_id]
             rows.append({k: _parse(raw.get(k, ""), types.get(k)) for k in store.columns})
-    return SweepTable(spec, list(store.columns), rows, lost, len(runs), path)
+    axes = {r.run_id: r.axes for r in runs if r.axes}
+    return SweepTable(spec, list(store.columns), rows, lost, len(runs), path, axes)
+
+
+# --------------------------------------------------------------------------------- markdown
+MARKDOWN_FILE = "summary.md"
+
+
+def _metric_text(row: dict, y: str, scale: float) -> str:
+    if row["status"] != "ok":
+        return row["status"]
+    value = row.get(y)
+    return f"{scale * value:.3g}" if isinstance(value, int | float) else ""
+
+
+def one_at_a_time_markdown(table: SweepTable, y: str | None = None) -> str:
+    """A one-at-a-time sweep as markdown: per axis, a table of ``y`` (metres shown in mm),
+    one row per base and one column per value; the nominal run's cells in bold, a run that
+    diverged or failed by its status."""
+    spec = table.spec
+    if not spec.one_at_a_time:
+        raise ValueError(f"sweep {spec.name}: one_at_a_time is empty (no axes to tabulate)")
+    y = y or spec.plot.y
+    if y not in table.columns:
+        raise ValueError(f"markdown: {y!r} is not a column of the results")
+    scale, unit = (1e3, "mm") if y.split(".")[0].endswith("_m") else (1.0, "")
+    everything = {a.path for a in spec.one_at_a_time}
+    bases = list(dict.fromkeys(table.column("base")))
+    c = table.counts()
+    lines = [f"# {spec.name}: {y}{f' [{unit}]' if unit else ''}", "",
+             f"{len(table)}/{table.total} runs: {c['ok']} ok, {c['diverged']} diverged, "
+             f"{c['failed']} failed. Bold: the nominal run (every other factor at the base's "
+             "value)."]
+    for axis in spec.one_at_a_time:
+        rows = [r for r in table.rows if axis.path in table.axes.get(r["run_id"], ())]
+        raw = [r[axis.path] for r in rows]
+        if all(isinstance(v, int | float) and not isinstance(v, bool) for v in raw):
+            raw = sorted(raw)  # the nominal run comes first in the table: put it in its place
+        values = list(dict.fromkeys(json.dumps(v) for v in raw))
+        lines += ["", f"## {axis.path}", "",
+                  "| base | " + " | ".join(values) + " |",
+                  "|---|" + "---:|" * len(values)]
+        for base in bases:
+            cells = dict.fromkeys(values, "")
+            for r in rows:
+                if r["base"] == base:
+                    text = _metric_text(r, y, scale)
+                    nominal = set(table.axes[r["run_id"]]) == everything
+                    cells[json.dumps(r[axis.path])] = f"**{text}**" if nominal and text else text
+            lines.append(f"| {base} | " + " | ".join(cells.values()) + " |")
+    return "\n".join(lines) + "\n"

@@ -1,0 +1,24 @@
+# Robustness: every controller on both paths, one factor at a time around the nominal case
+# (the bases as they are: the controllers' model at COM factor 0.9, Coulomb friction 0.3 N m,
+# a 1 N m step disturbance from 2.5 s, the paths at their own speed). Each controller keeps its
+# one configuration at every point. 17 runs per base (the nominal once), 136 in all; on two
+# workers about 15-20 min (docs/beyond.md: the table and figure).
+#   drake-rbfn sweep robustness --out out/sweeps/robustness --workers 2
+bases: [linear_ctc, linear_weights, linear_full, linear_rbfn_tuned,
+        circle_ctc, circle_weights, circle_full, circle_rbfn_tuned]
+one_at_a_time:
+  - path: controller.nominal_com_scale   # the controllers' model (the plant's is 1)
+    values: [0.5, 0.7, 0.9, 1.0, 1.2, 1.5]
+  - path: plant.friction.coulomb_Nm      # N m, x0 to x2 of the nominal 0.3
+    values: [0.0, 0.15, 0.3, 0.45, 0.6]
+  - path: plant.disturbance.magnitude_Nm # N m on both active joints, from 2.5 s
+    values: [0.0, 1.0, 2.0, 3.0]
+  - path: trajectory.speed_factor        # the same motion time-scaled, p_f(t) = p_1(f t):
+    values: [0.5, 0.8, 1.0, 1.25, 2.0]   # circle 5 laps, the line once, in duration_s / f
+    zip_with:
+      - {path: duration_s, values: [2.0, 1.25, 1.0, 0.8, 0.5], relative: true}
+divergence:
+  max_ee_error_m: 0.05        # m
+  check_period_s: 0.1         # s
+plot:
+  y: ee_rms_error_norm_m      # RMS of |p - p_d| over [0.5 s, T], shown in mm
