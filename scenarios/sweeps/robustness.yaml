@@ -2,7 +2,8 @@
 # (the bases as they are: the controllers' model at COM factor 0.9, Coulomb friction 0.3 N m,
 # a 1 N m step disturbance from 2.5 s, the paths at their own speed). Each controller keeps its
 # one configuration at every point. 17 runs per base (the nominal once), 136 in all; on two
-# workers about 15-20 min (docs/beyond.md: the table and figure).
+# workers about 10-12 min (~1 s of wall time per simulated second for the networks, ~0.4 s for
+# CTC; 1264 simulated seconds). summary.png: a panel per factor and path; summary.md: the table.
 #   drake-rbfn sweep robustness --out out/sweeps/robustness --workers 2
 bases: [linear_ctc, linear_weights, linear_full, linear_rbfn_tuned,
         circle_ctc, circle_weights, circle_full, circle_rbfn_tuned]
@@ -11,6 +12,10 @@ one_at_a_time:
     values: [0.5, 0.7, 0.9, 1.0, 1.2, 1.5]
   - path: plant.friction.coulomb_Nm      # N m, x0 to x2 of the nominal 0.3
     values: [0.0, 0.15, 0.3, 0.45, 0.6]
+    zip_with:  # the tanh width x1.5 and x2 with it above the nominal, so that Fc / eps (the
+      # stick-regime slope that bounds the plant's explicit 1 ms friction step: < 28.6 N m s/rad
+      # on the circle) stays the nominal 15 N m s/rad; the same friction at |v| >> eps = 0.02
+      - {path: plant.friction.sign_width_rad_s, values: [1.0, 1.0, 1.0, 1.5, 2.0], relative: true}
   - path: plant.disturbance.magnitude_Nm # N m on both active joints, from 2.5 s
     values: [0.0, 1.0, 2.0, 3.0]
   - path: trajectory.speed_factor        # the same motion time-scaled, p_f(t) = p_1(f t):

@@ -17,6 +17,12 @@ more base scenarios and varies scenario fields named by dotted paths into
         values: [9, 25]
         zip_with:
           - {path: controller.rbfn.centre_grid, values: [[-1, 0, 1], [-1, -0.5, 0, 0.5, 1]]}
+    one_at_a_time:                                     # each axis alone, the others at
+      - path: plant.com_scale                          # the base's value; x the grid
+        values: [0.9, 1.0, 1.1]
+      - path: plant.friction.viscous_Nms               # relative: x the base's own value
+        values: [0.5, 1.0, 2.0]
+        relative: true
     random:                                            # seeded joint samples, x the grid
       num: 20
       seed: 1
@@ -27,10 +33,17 @@ more base scenarios and varies scenario fields named by dotted paths into
     divergence: {max_ee_error_m: 0.05, check_period_s: 0.1}
     plot: {x: controller.nominal_com_scale, y: ee_rms_error_norm_m}
 
+``one_at_a_time`` varies each of its axes alone around the nominal case: an axis's points have
+every other one-at-a-time field at the base scenario's own value, and the nominal point (every
+field at the base's value) is one run however many axes contain it (:attr:`Run.axes` names the
+axes a run lies on). A value with ``relative: true`` multiplies the base's value, so that bases
+with different durations are time-scaled alike (``scenarios/sweeps/robustness.yaml``).
+
 Every run is the base scenario with the fixed and varied values set, validated before
 anything runs (``ValueError`` naming the field and value). Its ``run_id`` is a hash of its
-base scenario (every field), its values and the divergence bound, so a re-run of the same spec
-(or of an extended one) into the same folder skips what is already in ``results.csv``.
+base scenario (every field), its values (a one-at-a-time field at the base's value is left out)
+and the divergence bound, so a re-run of the same spec (or of an extended one) into the same
+folder skips what is already in ``results.csv``.
 
 :func:`sweep` runs the runs through a ``concurrent.futures`` executor (in this process when
 there is none; :class:`~concurrent.futures.ProcessPoolExecutor` or a Dask
@@ -45,11 +58,13 @@ failure) - is a row with its status and error; the sweep goes on. Rows are appen
 
 The package by concern: :mod:`.spec` (the typed spec, loading, field paths), :mod:`.runs`
 (expansion into runs and their ids), :mod:`.table` (``results.csv`` and :class:`SweepTable`),
-:mod:`.execute` (running over executors, failures, divergence, progress), :mod:`.plot`.
+:mod:`.execute` (running over executors, failures, divergence, progress), :mod:`.plot` (the
+summary plot; a one-at-a-time sweep gets a panel per axis and path kind,
+:func:`plot_one_at_a_time`, and ``summary.md``, :func:`one_at_a_time_markdown`).
 """
 
 from .execute import FAILURES_FILE, ProgressBar, divergence_check, run_one, sweep
-from .plot import PLOT_FILE, plot_sweep
+from .plot import PLOT_FILE, plot_one_at_a_time, plot_sweep
 from .runs import Run, expand, run_id
 from .spec import (
     DERIVED_METRIC,
@@ -69,6 +84,7 @@ from .spec import (
     varied_paths,
 )
 from .table import (
+    MARKDOWN_FILE,
     RESULTS_FILE,
     RUN_COLUMNS,
     STATUSES,
@@ -78,11 +94,13 @@ from .table import (
     SweepTable,
     columns_for,
     metric_columns,
+    one_at_a_time_markdown,
 )
 
 __all__ = [
     "DERIVED_METRIC",
     "FAILURES_FILE",
+    "MARKDOWN_FILE",
     "PLOT_FILE",
     "RESULTS_FILE",
     "RUN_COLUMNS",
@@ -109,6 +127,8 @@ __all__ = [
     "field_type",
     "load_sweep_spec",
     "metric_columns",
+    "one_at_a_time_markdown",
+    "plot_one_at_a_time",
     "plot_sweep",
     "run_id",
     "run_one",

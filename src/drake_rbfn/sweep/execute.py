@@ -17,6 +17,7 @@ from .plot import PLOT_FILE, plot_sweep
 from .runs import Run, _scenario, expand
 from .spec import SweepSpec, load_sweep_spec
 from .table import (
+    MARKDOWN_FILE,
     RESULTS_FILE,
     STATUSES,
     TAIL_COLUMNS,
@@ -26,6 +27,7 @@ from .table import (
     _MemoryResults,
     _table,
     columns_for,
+    one_at_a_time_markdown,
 )
 
 FAILURES_FILE = "failures.log"
@@ -230,7 +232,8 @@ def sweep(
         retry_failed: run the spec's failed and diverged runs again (their rows replaced).
         progress: a progress bar with ETA on stderr (or a :class:`ProgressBar`).
         max_in_flight: runs submitted at once (default: twice the executor's workers).
-        plot: write ``summary.png`` into ``out_dir`` at the end.
+        plot: write ``summary.png`` into ``out_dir`` at the end (and, for a one-at-a-time
+            sweep, ``summary.md``: :func:`~.table.one_at_a_time_markdown`).
         log: a function for one-line messages (default: none).
 
     A ``KeyboardInterrupt`` cancels the pending runs and propagates; what finished is in
@@ -293,6 +296,8 @@ def sweep(
     table = _table(spec, runs, store, lost, out / RESULTS_FILE if out else None)
     if plot and out is not None and table.rows:
         plot_sweep(table, out / PLOT_FILE)
+        if spec.one_at_a_time:
+            (out / MARKDOWN_FILE).write_text(one_at_a_time_markdown(table))
     return table
 
 

@@ -31,10 +31,13 @@ def plot_sweep(
     """``y`` against ``x``, one line per value of ``group``; the other varied parameters are
     summarised by the median (line) and their min-max (band). Failed and diverged runs are
     marked with crosses at the top. Metrics in metres are shown in mm. Returns the Figure
-    (and writes it to ``path`` when given)."""
+    (and writes it to ``path`` when given). A one-at-a-time sweep with no ``x`` or ``group``
+    chosen gets :func:`plot_one_at_a_time`."""
     import matplotlib.pyplot as plt
 
     cfg = table.spec.plot
+    if table.spec.one_at_a_time and not (x or cfg.x or group or cfg.group):
+        return plot_one_at_a_time(table, path, y=y)
     x = x or cfg.x or _default_x(table)
     y = y or cfg.y
     group = group or cfg.group or ("base" if len(set(table.column("base"))) > 1 else None)
@@ -90,7 +93,96 @@ def plot_sweep(
     if ax.get_legend_handles_labels()[0]:
         ax.legend(fontsize=8)
     if path is not None:
-        Path(path).parent.mkdir(parents=True, exist_ok=True)
-        fig.savefig(path, dpi=120)
-        plt.close(fig)
+        _save(fig, path)
+    return fig
+
+
+def _save(fig, path) -> None:
+    import matplotlib.pyplot as plt
+
+    Path(path).parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def plot_one_at_a_time(table: SweepTable, path: "str | Path | None" = None, *,
+                       y: str | None = None):
+    """A one-at-a-time sweep: a panel per axis (columns) and per path kind of the bases
+    (rows, ``trajectory.kind``), ``y`` against the axis's value, one line per base (the k-th
+    base of each row in the same colour); the nominal value dotted, failed and diverged runs
+    as crosses at the top. Metrics in metres are shown in mm. Returns the Figure (and writes
+    it to ``path`` when given)."""
+    import matplotlib.pyplot as plt
+
+    from ..scenario import load_scenario
+
+    spec = table.spec
+    if not spec.one_at_a_time:
+        raise ValueError(f"sweep {spec.name}: one_at_a_time is empty (no axes to plot)")
+    y = y or spec.plot.y
+    if y not in table.columns:
+        raise ValueError(f"plot: {y!r} is not a column of the results")
+    kinds: dict[str, list[str]] = {}  # trajectory kind -> its bases, in the spec's order
+    for b in spec.bases:
+        s = load_scenario(b)
+        kinds.setdefault(s.trajectory.kind, []).append(s.name)
+    axes_paths = [a.path for a in spec.one_at_a_time]
+    scale, unit = (1e3, " [mm]") if y.split(".")[0].endswith("_m") else (1.0, "")
+    fig, grid = plt.subplots(len(kinds), len(axes_paths), squeeze=False, sharey="row",
+                             figsize=(3.4 * len(axes_paths) + 2.0, 3.0 * len(kinds) + 0.6),
+                             layout="constrained")
+    for i, (kind, bases) in enumerate(kinds.items()):
+        positive = True
+        for j, axis in enumerate(axes_paths):
+            ax = grid[i, j]
+            rows = [r for r in table.rows if axis in table.axes.get(r["run_id"], ())]
+            xs = [r[axis] for r in rows]
+            numeric = all(_is_number(v) for v in xs)
+            categories = [] if numeric else list(dict.fromkeys(json.dumps(v) for v in xs))
+
+            def xpos(v, numeric=numeric, categories=categories):
+                return v if numeric else categories.index(json.dumps(v))
+
+            for k, base in enumerate(bases):
+                mine = [r for r in rows if r["base"] == base]
+                ok = sorted((xpos(r[axis]), scale * r[y]) for r in mine
+                            if r["status"] == "ok" and isinstance(r.get(y), int | float))
+                color = f"C{k % 10}"
+                if ok:
+                    positive = positive and min(v for _, v in ok) > 0
+                    ax.plot(*zip(*ok, strict=True), color=color, marker="os^Dv"[k % 5],
+                            markersize=6 - k % 3, linestyle=("-", "--", "-.", ":")[k % 4],
+                            label=base)
+                bad = [xpos(r[axis]) for r in mine if r["status"] != "ok"]
+                if bad:
+                    ax.plot(bad, [0.97] * len(bad), "x", color=color, markersize=8, mew=2,
+                            transform=ax.get_xaxis_transform(), clip_on=False,
+                            label=f"{base} failed/diverged")
+                nominal = [r[axis] for r in mine
+                           if set(table.axes[r["run_id"]]) == set(axes_paths)]
+                if k == 0 and nominal:
+                    ax.axvline(xpos(nominal[0]), color="0.5", linestyle=":", linewidth=1)
+            if not numeric:
+                ax.set_xticks(range(len(categories)), categories, rotation=30, ha="right")
+            ax.margins(y=0.12)
+            ax.grid(True, which="both", alpha=0.3)
+            ax.set_xlabel(axis, fontsize=9)
+            if j == 0:
+                ax.set_ylabel(f"{kind}: {y}{unit}", fontsize=9)
+        if positive and grid[i, 0].has_data():
+            grid[i, 0].set_yscale("log")  # shared along the row
+        handles, labels = [], []
+        for ax in grid[i]:
+            for h, lab in zip(*ax.get_legend_handles_labels(), strict=True):
+                if lab not in labels:
+                    handles.append(h)
+                    labels.append(lab)
+        if handles:
+            grid[i, -1].legend(handles, labels, fontsize=7, loc="upper left",
+                               bbox_to_anchor=(1.02, 1.0), borderaxespad=0.0)
+    counts = table.counts()
+    fig.suptitle(f"{spec.name}: {len(table)} runs, {counts['ok']} ok, {counts['diverged']} "
+                 f"diverged, {counts['failed']} failed; dotted: the nominal value", fontsize=10)
+    if path is not None:
+        _save(fig, path)
     return fig

@@ -231,6 +231,7 @@ def expand(spec: SweepSpec) -> list[Run]:
     single = _one_at_a_time_points(spec)
     relative = {p.path for axis in [*spec.grid, *spec.one_at_a_time]
                 for p in [axis, *axis.zip_with] if p.relative}
+    alone_paths = {p.path for axis in spec.one_at_a_time for p in [axis, *axis.zip_with]}
     rs = spec.random
     if not (isinstance(rs.num, int) and rs.num >= 0):
         raise ValueError(f"random.num = {rs.num!r}: expected an int >= 0")
@@ -277,6 +278,10 @@ def expand(spec: SweepSpec) -> list[Run]:
                 validate_scenario(scratch)
             except ValueError as error:
                 raise ValueError(f"run {base_name} {json.dumps(params)}: {error}") from None
+            # a one-at-a-time field at the base's value is no setting: the nominal point of
+            # every axis is one run, and an added axis or value leaves the other ids alone
+            settings = {path: value for path, value in settings.items()
+                        if path not in alone_paths or value != _get(base, path)}
             rid = run_id(base_yaml, settings, divergence)
             name = f"{spec.name or 'sweep'}-{rid}"
             if rid not in runs:
