@@ -23,6 +23,7 @@ from drake_rbfn.simulate import SimulationAbortedError, simulate
 from drake_rbfn.sweep import (
     RESULTS_FILE,
     TIMING_COLUMNS,
+    Axis,
     ProgressBar,
     expand,
     field_type,
@@ -452,3 +453,119 @@ def test_cli_dry_run_and_bad_spec(small_spec, tmp_path, capsys):
     assert cli.main(["sweep", str(bad), "--out", str(tmp_path)]) == 2
     assert "plant has no field 'mass'" in capsys.readouterr().err
     assert not os.path.exists(tmp_path / RESULTS_FILE)
+
+
+# ---------------------------------------------------------------------- one at a time
+ALONE = """\
+one_at_a_time:
+  - {path: controller.nominal_com_scale, values: [0.8, 0.9, 1.1]}
+  - {path: plant.friction.coulomb_Nm, values: [0.0, 0.3]}
+"""
+
+
+def test_one_at_a_time_varies_each_axis_alone_with_the_nominal_once(tmp_path):
+    spec = load_sweep_spec(write_spec(tmp_path, "bases: [circle_ctc, circle_full]\n" + SHORT
+                                      + ALONE))
+    runs = expand(spec)
+    # per base: 3 + 2 points, the nominal (0.9, 0.3: the bases' own values) in both axes once
+    assert len(runs) == 2 * (3 + 2 - 1) and len({r.run_id for r in runs}) == len(runs)
+    assert [r.run_id for r in expand(spec)] == [r.run_id for r in runs]
+    com, coulomb = "controller.nominal_com_scale", "plant.friction.coulomb_Nm"
+    assert [(r.base, r.params[com], r.params[coulomb], r.axes) for r in runs] == [
+        ("circle_ctc", 0.8, 0.3, (com,)), ("circle_full", 0.8, 0.3, (com,)),
+        ("circle_ctc", 0.9, 0.3, (com, coulomb)), ("circle_full", 0.9, 0.3, (com, coulomb)),
+        ("circle_ctc", 1.1, 0.3, (com,)), ("circle_full", 1.1, 0.3, (com,)),
+        ("circle_ctc", 0.9, 0.0, (coulomb,)), ("circle_full", 0.9, 0.0, (coulomb,)),
+    ]
+    for r in runs:  # a field at the base's value is no setting
+        s = r.scenario()
+        assert (s.controller.nominal_com_scale, s.plant.friction.coulomb_Nm) == (
+            r.params[com], r.params[coulomb])
+        assert set(r.settings) - {"duration_s", "metric_window_start_s"} == {
+            p for p, base_value in ((com, 0.9), (coulomb, 0.3)) if r.params[p] != base_value}
+    # crossed with a grid axis: every grid point gets every one-at-a-time point
+    crossed = load_sweep_spec(write_spec(tmp_path, "bases: [circle_ctc, circle_full]\n" + SHORT
+                                         + ALONE + "grid: [{path: plant.com_scale, "
+                                         "values: [1.0, 1.1]}]\n", "crossed.yaml"))
+    runs = expand(crossed)
+    assert len(runs) == 2 * 2 * 4
+    assert [r.params["plant.com_scale"] for r in runs[:8]] == [1.0] * 8  # the grid outside
+
+
+def test_one_at_a_time_ids_stay_when_values_or_axes_are_added(tmp_path):
+    spec = load_sweep_spec(write_spec(tmp_path, "bases: [circle_ctc]\n" + SHORT + ALONE))
+    before = {r.run_id: r for r in expand(spec)}
+    spec.one_at_a_time[0].values.append(1.3)
+    spec.one_at_a_time.append(Axis(path="plant.disturbance.magnitude_Nm", values=[0.0, 1.0]))
+    after = {r.run_id: r for r in expand(spec)}
+    assert len(after) == len(before) + 2 and set(before) < set(after)
+    (nominal,) = [r for r in after.values() if len(r.axes) == 3]
+    assert nominal.run_id in before and len(before[nominal.run_id].axes) == 2
+    # the base's per-joint list [1, 1] is recorded as the number a spec gives for it
+    assert nominal.params["plant.disturbance.magnitude_Nm"] == 1.0
+
+
+def test_relative_values_multiply_each_bases_own_value(tmp_path):
+    spec = load_sweep_spec(write_spec(tmp_path, """\
+bases: [circle_ctc, linear_ctc]
+one_at_a_time:
+  - path: trajectory.speed_factor
+    values: [0.5, 1.0, 2.0]
+    zip_with:
+      - {path: duration_s, values: [2.0, 1.0, 0.5], relative: true}
+  - {path: controller.Kp, values: [0.5, [1.0, 2.0]], relative: true}
+"""))
+    runs = expand(spec)
+    assert len(runs) == 2 * (3 + 2)
+    durations = {(r.base, r.params["trajectory.speed_factor"]): r.scenario().duration_s
+                 for r in runs}
+    assert durations == {("circle_ctc", 0.5): 20.0, ("circle_ctc", 1.0): 10.0,
+                         ("circle_ctc", 2.0): 5.0, ("linear_ctc", 0.5): 16.0,
+                         ("linear_ctc", 1.0): 8.0, ("linear_ctc", 2.0): 4.0}
+    assert all(r.params["duration_s"] == durations[r.base, r.params["trajectory.speed_factor"]]
+               for r in runs)  # the table records the product
+    gains = [(r.base, r.params["controller.Kp"], r.scenario().controller.Kp) for r in runs
+             if r.axes == ("controller.Kp",)]
+    assert gains == [("circle_ctc", 3500.0, [3500.0, 3500.0]),
+                     ("linear_ctc", 3000.0, [3000.0, 3000.0]),
+                     ("circle_ctc", [7000.0, 14000.0], [7000.0, 14000.0]),
+                     ("linear_ctc", [6000.0, 12000.0], [6000.0, 12000.0])]
+
+
+@pytest.mark.parametrize(
+    "alone, message",
+    [
+        ("[{path: controller.kind, values: [ctc], relative: true}]",
+         "controller.kind: relative values need a numeric field"),
+        ("[{path: controller.Kp, values: [[1, 2, 3]], relative: true}]",
+         "a relative list needs 2 factors"),
+        ("[{path: plant.com_scale, values: [-1.0], relative: true}]",
+         "plant.com_scale = -1.0: expected finite"),
+        ("[{path: plant.com_scale}]", "one_at_a_time plant.com_scale: no values"),
+        ("[{path: plant.com_scale, values: [1, 2], zip_with: [{path: plant.time_step_s, "
+         "values: [1]}]}]", "one_at_a_time plant.com_scale: zip_with needs as many values"),
+        ("[{path: duration_s, values: [1.0]}]", "'duration_s' is set more than once"),
+        ("[{path: plant.com_scale, values: [1.0]}]\n"
+         "grid: [{path: plant.com_scale, values: [2.0]}]", "'plant.com_scale' is set more"),
+    ],
+)
+def test_bad_one_at_a_time_specs_are_one_line_errors(tmp_path, alone, message):
+    path = write_spec(tmp_path, SHORT + f"one_at_a_time: {alone}\n")
+    with pytest.raises(ValueError) as error:
+        load_sweep_spec(path)
+    assert message in str(error.value) and "\n" not in str(error.value)
+
+
+def test_one_at_a_time_sweep_resumes_when_extended(tmp_path):
+    text = "name: alone\nbases: [circle_ctc]\n" + SHORT + ALONE
+    messages = []
+    first = sweep(load_sweep_spec(write_spec(tmp_path, text)), out_dir=tmp_path / "out",
+                  log=messages.append)
+    assert first.counts()["ok"] == 4 and len(first.axes) == 4
+    extended = load_sweep_spec(write_spec(tmp_path, text.replace("0.9, 1.1]", "0.9, 1.1, 1.3]"),
+                                          "extended.yaml"))
+    second = sweep(extended, out_dir=tmp_path / "out", log=messages.append)
+    assert messages[-1] == "sweep alone: 5 runs, 4 already done, 1 to run"
+    ids = [row["run_id"] for row in read_csv(tmp_path / "out" / RESULTS_FILE)]
+    assert len(ids) == len(set(ids)) == 5
+    assert all(row in comparable(second) for row in comparable(first))  # kept as they were

@@ -107,7 +107,7 @@ def _cmd_sweep(args) -> int:
     import os
     import signal
 
-    from .sweep import PLOT_FILE, expand, load_sweep_spec, sweep
+    from .sweep import MARKDOWN_FILE, PLOT_FILE, expand, load_sweep_spec, sweep
 
     spec = load_sweep_spec(args.spec)
     if args.dry_run:
@@ -156,6 +156,8 @@ def _cmd_sweep(args) -> int:
             client.close()
     c = table.counts()
     plot = f" and {args.out / PLOT_FILE}" if not args.no_plot and len(table) else ""
+    if plot and spec.one_at_a_time:
+        plot += f", {args.out / MARKDOWN_FILE}"
     print(f"{len(table)}/{table.total} runs recorded: {c['ok']} ok, {c['diverged']} diverged, "
           f"{c['failed']} failed; wrote {table.path}{plot}")
     if table.lost:
@@ -284,9 +286,11 @@ def make_parser() -> argparse.ArgumentParser:
         "sweep",
         help="run a parameter sweep (a name from scenarios/sweeps/ or a YAML spec); resumable",
     )
-    swp.add_argument("spec", help="sweep spec: a name (mismatch, disturbance) or a YAML file")
+    swp.add_argument("spec", help="sweep spec: a name (mismatch, disturbance, robustness) or a "
+                     "YAML file")
     swp.add_argument("--out", type=Path, required=True,
-                     help="output folder: results.csv (one row a run), failures.log, summary.png")
+                     help="output folder: results.csv (one row a run), failures.log, summary.png "
+                     "(and summary.md for a one-at-a-time sweep)")
     swp.add_argument("--workers", type=int, default=None,
                      help="local worker processes (default: the cores; 1 runs in this process)")
     swp.add_argument("--scheduler", default=None,

@@ -170,7 +170,12 @@ def plot_one_at_a_time(table: SweepTable, path: "str | Path | None" = None, *,
             if j == 0:
                 ax.set_ylabel(f"{kind}: {y}{unit}", fontsize=9)
         if positive and grid[i, 0].has_data():
+            from matplotlib.ticker import FuncFormatter
+
             grid[i, 0].set_yscale("log")  # shared along the row
+            plain = FuncFormatter(lambda v, _pos: f"{v:g}")  # 0.2, not 2 x 10^-1
+            grid[i, 0].yaxis.set_major_formatter(plain)
+            grid[i, 0].yaxis.set_minor_formatter(plain)
         handles, labels = [], []
         for ax in grid[i]:
             for h, lab in zip(*ax.get_legend_handles_labels(), strict=True):
