@@ -65,7 +65,7 @@ def test_mjcf_is_the_closed_form_mechanism(peer, com_scale):
 
 
 def test_mjcf_reads_the_urdf(peer):
-    """The nominal closed form's constants come from the URDF's numbers (docs/scenario.md values)."""
+    """The nominal closed form's constants come from the URDF's numbers (docs/scenario.md)."""
     closed = peer.ClosedFormFiveBar.from_urdf(peer.read_urdf(), 0.9)
     r1, r2 = 0.9 * 0.055, 0.9 * 0.09
     assert (closed.l0, closed.l11, closed.l12) == (0.132, 0.102, 0.18)

@@ -37,9 +37,13 @@ COMPARISON_CASES = (
     "linear_ctc",
     "linear_weights",
     "linear_full",
+    "linear_rbfn_tuned",
+    "linear_slotine_li",
     "circle_ctc",
     "circle_weights",
     "circle_full",
+    "circle_rbfn_tuned",
+    "circle_slotine_li",
 )
 """The scenarios ``compare`` runs (names of ``scenarios/*.yaml``)."""
 

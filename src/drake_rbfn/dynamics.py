@@ -56,6 +56,8 @@ class DynamicsWorkspace:
     def __init__(self, context):
         self.context = context
         self.config: _Configuration | None = None
+        # terms of the workspace's user at its last state (e.g. a regressor's), keyed by it
+        self.memo: dict = {}
 
 
 class ActiveJointDynamics:
@@ -143,6 +145,7 @@ class ActiveJointDynamics:
         else:
             set_inertial_parameters(self.plant, workspace.context, inertial)
         workspace.config = None
+        workspace.memo.clear()
 
     # ------------------------------------------------------------------ configuration
     def full_positions(self, q_a) -> np.ndarray:
@@ -198,8 +201,8 @@ class ActiveJointDynamics:
         ]
         return rows[0] if len(rows) == 1 else np.vstack(rows)
 
-    def _bias_terms(self, context, v_O) -> tuple[np.ndarray, np.ndarray]:
-        """(b(v), Jdot_H v) = (C_O(v) v, constraint bias acceleration) at velocity ``v_O``.
+    def _constraint_bias(self, context, v_O) -> np.ndarray:
+        """Jdot_H(q, v) v at velocity ``v_O`` (set in ``context``).
 
         The context's positions must close the loops and ``v_O`` must be a velocity of the
         closed chain (``Psi v_a``; the polarised evaluations at ``Psi (v_a +- w)`` are too), so
@@ -212,7 +215,12 @@ class ActiveJointDynamics:
             ).ravel()
             for frame_A, p_AP, frame_B, _ in self._points
         ]
-        a = out[0] if len(out) == 1 else np.concatenate(out)
+        return out[0] if len(out) == 1 else np.concatenate(out)
+
+    def _bias_terms(self, context, v_O) -> tuple[np.ndarray, np.ndarray]:
+        """(b(v), Jdot_H v) = (C_O(v) v, constraint bias acceleration) at velocity ``v_O``
+        (see :meth:`_constraint_bias` for what ``v_O`` must be)."""
+        a = self._constraint_bias(context, v_O)
         return self.plant.CalcBiasTerm(context), a
 
     # ------------------------------------------------------------------ main quantities
@@ -248,11 +256,12 @@ class ActiveJointDynamics:
             q_O=q_O,
             psi=psi,
             M_O=M_O,
+            H_p_pinv=H_p_pinv,
             psiT_M_Hdot=psiT_M[:, self.passive_index] @ H_p_pinv,
             Ma=psiT_M @ psi,
             Ga=-psi.T @ tau_g,
         )
-        for array in (q_O, psi, M_O, c.psiT_M_Hdot, c.Ma, c.Ga):
+        for array in (q_O, psi, M_O, H_p_pinv, c.psiT_M_Hdot, c.Ma, c.Ga):
             array.flags.writeable = False  # shared by every call at this configuration
         ws.config = c
         return c
@@ -358,6 +367,25 @@ class ActiveJointDynamics:
         v_a = np.asarray(v_a, dtype=float)
         return 0.5 * float(v_a @ M @ v_a)
 
+    def psi_dot_times(
+        self, q_a, v_a, w, *, ws: DynamicsWorkspace | None = None
+    ) -> np.ndarray:
+        """Psidot(q, v) w (n): the rate of Psi along the closed-chain motion, applied to ``w``.
+
+        Zero at the active rows; ``-H_p^+ Hdot_q(Psi v) Psi w`` at the passive ones (from
+        ``H_q Psi = 0``), with ``Hdot_q(v) u`` by polarisation of the constraint bias
+        acceleration, as in ``Ca``.
+        """
+        ws = ws or self.default_workspace
+        c = self._configuration(q_a, ws)
+        v_O = c.psi @ np.asarray(v_a, dtype=float)
+        u = c.psi @ np.asarray(w, dtype=float)
+        a = self._constraint_bias(ws.context, v_O + u)
+        a -= self._constraint_bias(ws.context, v_O - u)
+        out = np.zeros(len(c.q_O))
+        out[self.passive_index] = -0.25 * (c.H_p_pinv @ a)
+        return out
+
 
 def declare_dynamics_workspace(system: LeafSystem, dynamics: ActiveJointDynamics):
     """Give ``system`` the model's parameters in its Context and a workspace per Context.
@@ -393,6 +421,7 @@ class _Configuration:
     q_O: np.ndarray
     psi: np.ndarray
     M_O: np.ndarray
+    H_p_pinv: np.ndarray  # left inverse of dH/dq_p
     # (Psi^T M_O)[:, passive] H_p^+; times Hdot_q(v) Psi w it gives -Psi^T M_O Psidot w
     psiT_M_Hdot: np.ndarray
     Ma: np.ndarray
