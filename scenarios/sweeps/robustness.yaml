@@ -1,12 +1,14 @@
 # Robustness: every controller on both paths, one factor at a time around the nominal case
 # (the bases as they are: the controllers' model at COM factor 0.9, Coulomb friction 0.3 N m,
 # a 1 N m step disturbance from 2.5 s, the paths at their own speed). Each controller keeps its
-# one configuration at every point. 17 runs per base (the nominal once), 136 in all; on two
-# workers about 10-12 min (~1 s of wall time per simulated second for the networks, ~0.4 s for
-# CTC; 1264 simulated seconds). summary.png: a panel per factor and path; summary.md: the table.
+# one configuration at every point (Slotine-Li's theta_hat(0) from the mismatched model; its
+# friction columns keep their tanh width 0.02 rad/s and its bias bound 2 N m). 17 runs per base
+# (the nominal once), 170 in all, 1580 simulated seconds: on two workers about 12-15 min (~1 s
+# of wall time per simulated second for the adaptive controllers, ~0.4 s for CTC).
+# summary.png: a panel per factor and path, one line per controller; summary.md: the table.
 #   drake-rbfn sweep robustness --out out/sweeps/robustness --workers 2
-bases: [linear_ctc, linear_weights, linear_full, linear_rbfn_tuned,
-        circle_ctc, circle_weights, circle_full, circle_rbfn_tuned]
+bases: [linear_ctc, linear_weights, linear_full, linear_rbfn_tuned, linear_slotine_li,
+        circle_ctc, circle_weights, circle_full, circle_rbfn_tuned, circle_slotine_li]
 one_at_a_time:
   - path: controller.nominal_com_scale   # the controllers' model (the plant's is 1)
     values: [0.5, 0.7, 0.9, 1.0, 1.2, 1.5]
