@@ -173,9 +173,13 @@ def plot_one_at_a_time(table: SweepTable, path: "str | Path | None" = None, *,
             from matplotlib.ticker import FuncFormatter
 
             grid[i, 0].set_yscale("log")  # shared along the row
-            plain = FuncFormatter(lambda v, _pos: f"{v:g}")  # 0.2, not 2 x 10^-1
-            grid[i, 0].yaxis.set_major_formatter(plain)
-            grid[i, 0].yaxis.set_minor_formatter(plain)
+            def plain(v, _pos=None, every=True):  # 0.2, not 2 x 10^-1
+                lead = round(v / 10 ** np.floor(np.log10(v))) if v > 0 else 0
+                return f"{v:g}" if every or lead in (2, 5) else ""
+
+            grid[i, 0].yaxis.set_major_formatter(FuncFormatter(plain))
+            grid[i, 0].yaxis.set_minor_formatter(
+                FuncFormatter(lambda v, pos: plain(v, pos, every=False)))  # 2 and 5 only
         handles, labels = [], []
         for ax in grid[i]:
             for h, lab in zip(*ax.get_legend_handles_labels(), strict=True):
