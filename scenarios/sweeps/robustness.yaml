@@ -3,12 +3,14 @@
 # a 1 N m step disturbance from 2.5 s, the paths at their own speed). Each controller keeps its
 # one configuration at every point (Slotine-Li's theta_hat(0) from the mismatched model; its
 # friction columns keep their tanh width 0.02 rad/s and its bias bound 2 N m). 17 runs per base
-# (the nominal once), 170 in all, 1580 simulated seconds: on two workers about 12-15 min (~1 s
-# of wall time per simulated second for the adaptive controllers, ~0.4 s for CTC).
+# (the nominal once), 204 in all, 1895 simulated seconds: on two workers about 15-18 min (wall
+# time per simulated second ~0.4 s for CTC, ~1 s for the other controllers, ~1.4 s for the
+# tuned networks' full-tuning variants).
 # summary.png: a panel per factor and path, one line per controller; summary.md: the table.
 #   drake-rbfn sweep robustness --out out/sweeps/robustness --workers 2
-bases: [linear_ctc, linear_weights, linear_full, linear_rbfn_tuned, linear_slotine_li,
-        circle_ctc, circle_weights, circle_full, circle_rbfn_tuned, circle_slotine_li]
+bases: [linear_ctc, linear_weights, linear_full, linear_rbfn_tuned, linear_rbfn_tuned_full,
+        linear_slotine_li, circle_ctc, circle_weights, circle_full, circle_rbfn_tuned,
+        circle_rbfn_tuned_full, circle_slotine_li]
 one_at_a_time:
   - path: controller.nominal_com_scale   # the controllers' model (the plant's is 1)
     values: [0.5, 0.7, 0.9, 1.0, 1.2, 1.5]
