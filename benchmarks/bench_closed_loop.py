@@ -1,14 +1,21 @@
 """Benchmark: the closed loop against the plant's own cost, block by block.
 
-Run:  python benchmarks/bench_closed_loop.py [--case circle_full] [--duration 10] [--repeat 3]
+Run:  python benchmarks/bench_closed_loop.py [--case circle_full]
+          [--others circle_rbfn_tuned circle_slotine_li] [--duration 10] [--repeat 3]
+          [--json OUT.json]
 
-Reports, on this machine, in one run:
-* the wall time of the case on the SAP plant (1 ms) and on the reduced plant;
+Reports, on this machine, in one run, for the reference case (``--case``) and each of the
+other cases (``--others``; none: the reference alone), all measured in the same interleaved
+rounds:
+* the wall time of the case on the SAP plant (1 ms) and on the reduced plant, and each other
+  case's SAP wall time relative to the reference's (the cost of its controller: the plant and
+  the path are the same on the circle);
 * the floor: the SAP plant stepped for the same time with zero torque (bare, and with its
   friction and disturbance blocks), and the ratio closed loop / floor;
 * the floor with continuous state: the same plant run plus a C++ ``Integrator`` as large as the
-  case's RBFN state, fed zeros, under the case's error-controlled integrator: what stepping a
-  continuous state between the plant's discrete steps costs with no Python at all;
+  case's controller state (its RBFN bank's, or Slotine-Li's theta_hat; none for CTC), fed
+  zeros, under the case's error-controlled integrator: what stepping a continuous state between
+  the plant's discrete steps costs with no Python at all;
 * the hollow loop: the same diagram with every Python callback of the controller replaced by
   one that evaluates the same input ports and writes zeros (the plant's friction and
   disturbance blocks, part of the floor, stay real). It is what the controller's block
@@ -19,10 +26,14 @@ Reports, on this machine, in one run:
   triggers through its input ports), so the hot spots are visible.
 
 The per-block timing wraps the callbacks (class attributes patched before the diagram is
-built), which adds ~1 us per call; the wall times above are measured without it.
+built), which adds ~1 us per call; the wall times above are measured without it. The
+Slotine-Li regressor (``ActiveJointRegressor.__call__``, evaluated in a cache entry by the
+controller's callbacks) is timed as a block of its own, so its cost is not counted in the
+callbacks that trigger it.
 """
 
 import argparse
+import json
 import os
 import platform
 import time
@@ -67,9 +78,26 @@ def _bare_sap_floor(duration: float) -> float:
     return time.perf_counter() - start
 
 
+def _state_size(s) -> int:
+    """Size of the controller's continuous state: the RBFN bank's, theta_hat's, or 0 (CTC)."""
+    from drake_rbfn.regressor import ActiveJointRegressor
+    from drake_rbfn.systems.rbfn_bank import state_size
+
+    c = s.controller
+    na = 2  # the five-bar's active joints
+    if c.kind in ("rbfn_weights", "rbfn_full"):
+        return state_size(na, c.rbfn.num_units, c.rbfn.input_dim, c.rbfn.bias_unit)
+    if c.kind == "slotine_li":
+        from drake_rbfn import FiveBar
+
+        nominal = FiveBar.paper(com_scale=c.nominal_com_scale)
+        return ActiveJointRegressor(nominal.dynamics, c.slotine_li.columns()).num_parameters
+    return 0
+
+
 def _integrated_floor(case: str, duration: float) -> float:
     """Wall time of the zero-torque plant run plus a zero-input C++ Integrator of the case's
-    RBFN state size, under the case's simulator configuration (no Python in the loop)."""
+    controller state size, under the case's simulator configuration (no Python in the loop)."""
     from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
     from pydrake.systems.framework import DiagramBuilder
     from pydrake.systems.primitives import ConstantVectorSource, Integrator
@@ -85,8 +113,8 @@ def _integrated_floor(case: str, duration: float) -> float:
     na = len(plant.active_index)
     zero = builder.AddSystem(ConstantVectorSource(np.zeros(na)))
     builder.Connect(zero.get_output_port(), plant.actuation_port)
-    if s.controller.kind != "ctc":  # W, c (two coordinates) and sigma of Na networks
-        size = 4 * s.controller.rbfn.num_units * na
+    size = _state_size(s)
+    if size:
         rate = builder.AddSystem(ConstantVectorSource(np.zeros(size)))
         state = builder.AddSystem(Integrator(size))
         builder.Connect(rate.get_output_port(), state.get_input_port())
@@ -133,12 +161,13 @@ def _callbacks():
         pd_feedback,
         rbfn_bank,
         reduced_plant,
+        slotine_li,
         trajectory_source,
     )
 
     found = []
-    for module in (trajectory_source, nominal_dynamics, rbfn_bank, pd_feedback, joint_friction,
-                   disturbance, reduced_plant):
+    for module in (trajectory_source, nominal_dynamics, rbfn_bank, slotine_li, pd_feedback,
+                   joint_friction, disturbance, reduced_plant):
         for cls in vars(module).values():
             if not (isinstance(cls, type) and cls.__module__ == module.__name__):
                 continue
@@ -184,9 +213,13 @@ def _hollow_loop(case: str, duration: float) -> float:
             setattr(cls, attr, value)
 
 
-def _per_block(case: str, plant: str, duration: float) -> None:
+def _per_block(case: str, plant: str, duration: float) -> dict:
+    from drake_rbfn.regressor import ActiveJointRegressor
+
     timer = _Timer()
-    patched = _callbacks()
+    patched = _callbacks() + [
+        (ActiveJointRegressor, "__call__", ActiveJointRegressor.__call__)
+    ]
     for cls, attr, value in patched:
         setattr(cls, attr, timer.wrap(f"{cls.__name__}.{attr}", value))
     try:
@@ -202,57 +235,94 @@ def _per_block(case: str, plant: str, duration: float) -> None:
           f"{r.stats['derivative_evaluations']} derivative evaluations)")
     print(f"  {'callback':48s} {'evals/sim s':>12s} {'us/eval':>9s} {'share':>7s}")
     total = sum(timer.exclusive.values())
+    blocks = {}
     for name in sorted(timer.exclusive, key=timer.exclusive.get, reverse=True):
         calls = timer.calls[name]
+        blocks[name] = {"evals_per_sim_s": calls / duration,
+                        "us_per_eval": 1e6 * timer.exclusive[name] / calls}
         print(f"  {name:48s} {calls / duration:12.0f} {1e6 * timer.exclusive[name] / calls:9.1f} "
               f"{timer.exclusive[name] / r.metrics['wall_time_s']:7.1%}")
     print(f"  Python callbacks in total: {total:.2f} s of {r.metrics['wall_time_s']:.2f} s wall")
+    return {"blocks": blocks, "python_total_s": total, "wall_time_s": r.metrics["wall_time_s"],
+            "stats": r.stats}
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--case", default="circle_full")
+    parser.add_argument("--case", default="circle_full", help="the reference case")
+    parser.add_argument("--others", nargs="*", default=["circle_rbfn_tuned", "circle_slotine_li"],
+                        help="cases measured beside the reference, in the same rounds")
     parser.add_argument("--duration", type=float, default=10.0)
     parser.add_argument("--repeat", type=int, default=3,
                         help="rounds of floor / closed loop / hollow loop, interleaved (min kept)")
     parser.add_argument("--no-reduced", action="store_true", help="skip the reduced plant")
+    parser.add_argument("--json", default=None, help="write the figures to this JSON file")
     args = parser.parse_args()
     print(f"machine: {platform.machine()}, {os.cpu_count()} cores; python "
           f"{platform.python_version()}")
     d = args.duration
+    cases = [args.case] + [c for c in args.others if c != args.case]
     runs = defaultdict(list)
-    stats = None
+    stats = {}
     # interleaved rounds, so that a slow phase of the machine hits every measurement alike;
-    # each figure is the fastest round (the least disturbed), the spread shows the noise
-    for _ in range(max(1, args.repeat)):
+    # each figure is the fastest round (the least disturbed), the spread shows the noise. The
+    # cases' order rotates from round to round, so that none always runs first.
+    for k in range(max(1, args.repeat)):
         runs["bare"].append(_bare_sap_floor(d))
         runs["floor"].append(run_pd_demo(plant="sap", duration_s=d, zero_torque=True).wall_time_s)
-        runs["integrated"].append(_integrated_floor(args.case, d))
-        wall, stats = _wall(args.case, "sap", d)
-        runs["sap"].append(wall)
-        runs["hollow"].append(_hollow_loop(args.case, d))
+        for case in cases[k % len(cases):] + cases[: k % len(cases)]:
+            runs["integrated", case].append(_integrated_floor(case, d))
+            wall, stats[case] = _wall(case, "sap", d)
+            runs["sap", case].append(wall)
+            runs["hollow", case].append(_hollow_loop(case, d))
     best = {k: min(v) for k, v in runs.items()}
 
     def spread(k):
         return f"(best of {len(runs[k])}; slowest {max(runs[k]):.2f} s)"
 
-    bare, floor, sap, hollow = (best[k] for k in ("bare", "floor", "sap", "hollow"))
+    bare, floor = best["bare"], best["floor"]
     print(f"floor: bare SAP plant, zero torque, {d} s: {bare:.2f} s wall {spread('bare')}")
     print(f"floor: SAP plant + friction + disturbance, zero torque, {d} s: {floor:.2f} s wall "
           f"{spread('floor')}")
-    integrated = best["integrated"]
-    print(f"floor + a zero-input C++ Integrator of the RBFN state's size under the case's "
-          f"integrator, {d} s: {integrated:.2f} s wall {spread('integrated')} "
-          f"(x{integrated / floor:.1f} the plant floor)")
-    print(f"{args.case} on SAP (1 ms), {d} s: {sap:.2f} s wall {spread('sap')}  "
-          f"(x{sap / floor:.1f} the plant floor, x{sap / bare:.1f} the bare plant); {stats}")
-    print(f"{args.case} hollowed (same diagram, Python callbacks evaluate their inputs and "
-          f"write zeros), {d} s: {hollow:.2f} s wall {spread('hollow')} "
-          f"(x{hollow / floor:.1f} the plant floor)")
-    if not args.no_reduced:
-        reduced, rstats = _wall(args.case, "reduced", d)
-        print(f"{args.case} on the reduced plant, {d} s: {reduced:.2f} s wall; {rstats}")
-    _per_block(args.case, "sap", d)
+    report = {"machine": platform.machine(), "cores": os.cpu_count(), "duration_s": d,
+              "rounds": max(1, args.repeat), "bare_s": bare, "floor_s": floor,
+              "reference": args.case, "cases": {}}
+    for case in cases:
+        integrated, sap, hollow = (best[k, case] for k in ("integrated", "sap", "hollow"))
+        size = _state_size(load_scenario(case))
+        print(f"\n{case}:")
+        print(f"  floor + a zero-input C++ Integrator of the controller state's size ({size}) "
+              f"under the case's integrator, {d} s: {integrated:.2f} s wall "
+              f"{spread(('integrated', case))} (x{integrated / floor:.1f} the plant floor)")
+        print(f"  on SAP (1 ms), {d} s: {sap:.2f} s wall {spread(('sap', case))}  "
+              f"(x{sap / floor:.1f} the plant floor, x{sap / bare:.1f} the bare plant); "
+              f"{stats[case]}")
+        print(f"  hollowed (same diagram, Python callbacks evaluate their inputs and write "
+              f"zeros), {d} s: {hollow:.2f} s wall {spread(('hollow', case))} "
+              f"(x{hollow / floor:.1f} the plant floor)")
+        report["cases"][case] = {"state_size": size, "integrated_floor_s": integrated,
+                                 "sap_s": sap, "sap_slowest_s": max(runs["sap", case]),
+                                 "hollow_s": hollow, "stats": stats[case]}
+        if not args.no_reduced:
+            reduced, rstats = _wall(case, "reduced", d)
+            print(f"  on the reduced plant, {d} s: {reduced:.2f} s wall (one run); {rstats}")
+            report["cases"][case]["reduced_s"] = reduced
+    ref = report["cases"][args.case]
+    print(f"\ncost beside {args.case} (SAP, 1 ms, {d} s; best rounds of the same run): wall "
+          f"time, and the closed loop's time above the plant floor")
+    print(f"  {'case':22s} {'state':>6s} {'wall [s]':>9s} {'x ref':>7s} "
+          f"{'above floor [s]':>16s} {'x ref':>7s} {'hollow [s]':>11s}")
+    for case, c in report["cases"].items():
+        c["wall_ratio"] = c["sap_s"] / ref["sap_s"]
+        c["above_floor_ratio"] = (c["sap_s"] - floor) / (ref["sap_s"] - floor)
+        print(f"  {case:22s} {c['state_size']:6d} {c['sap_s']:9.2f} {c['wall_ratio']:7.2f} "
+              f"{c['sap_s'] - floor:16.2f} {c['above_floor_ratio']:7.2f} {c['hollow_s']:11.2f}")
+    for case in cases:
+        report["cases"][case]["per_block"] = _per_block(case, "sap", d)
+    if args.json:
+        with open(args.json, "w") as f:
+            json.dump(report, f, indent=1)
+        print(f"wrote {args.json}")
 
 
 if __name__ == "__main__":
