@@ -55,6 +55,7 @@ class Group:
     upper: np.ndarray  # (n,) upper bound (may be inf)
     bound: str  # what the bound is and where it comes from
     unit: str
+    layer: np.ndarray | None = None  # (n,) the projection's boundary layer (None: none)
 
     def width(self) -> np.ndarray:
         return self.upper - self.lower
@@ -79,7 +80,8 @@ def rbfn_groups(handles, result) -> list[Group]:
         if math.isfinite(cfg.weight_bound):
             norm = np.linalg.norm(w, axis=-1)[:, np.newaxis]
             lo, up = _box(1, 0.0, cfg.weight_bound)
-            groups.append(Group(f"||W_{i + 1}||", t, norm, lo, up, "projection", "N m"))
+            layer = np.full(1, cfg.projection_layer * cfg.weight_bound)
+            groups.append(Group(f"||W_{i + 1}||", t, norm, lo, up, "projection", "N m", layer))
             continue
         if cfg.law == "paper":
             cap, bound = np.maximum(w0, 1.0), "law (30)"
@@ -95,26 +97,31 @@ def rbfn_groups(handles, result) -> list[Group]:
         groups.append(Group("c", t, cflat, cflat[0], cflat[0], "fixed", "-"))
         groups.append(Group("sigma", t, sflat, sflat[0], sflat[0], "fixed", "-"))
         return groups
+    clayer = None
     if math.isfinite(cfg.centre_bound):
         lo, up = _box(cflat.shape[1], -cfg.centre_bound, cfg.centre_bound)
         cbound = "projection"
+        clayer = np.full(cflat.shape[1], cfg.projection_layer * cfg.centre_bound)
     elif cfg.law == "paper":
         lo, up = np.minimum(cflat[0], 0.0), np.maximum(cflat[0], 0.0)
         cbound = "law (31)"
     else:
         lo, up = _box(cflat.shape[1], -np.inf, np.inf)
         cbound = "none"
-    groups.append(Group("c", t, cflat, lo, up, cbound, "-"))
+    groups.append(Group("c", t, cflat, lo, up, cbound, "-", clayer))
+    slayer = None
     if cfg.sigma_min > 0 or math.isfinite(cfg.sigma_max):
         lo, up = _box(sflat.shape[1], cfg.sigma_min, cfg.sigma_max)
         sbound = "projection"
+        span = cfg.sigma_max - cfg.sigma_min if math.isfinite(cfg.sigma_max) else cfg.sigma_min
+        slayer = np.full(sflat.shape[1], cfg.projection_layer * span)
     elif cfg.law == "paper":
         lo, up = np.zeros(sflat.shape[1]), sflat[0].copy()
         sbound = "law (32)"
     else:
         lo, up = _box(sflat.shape[1], 0.0, np.inf)
         sbound = "sigma > 0"
-    groups.append(Group("sigma", t, sflat, lo, up, sbound, "-"))
+    groups.append(Group("sigma", t, sflat, lo, up, sbound, "-", slayer))
     return groups
 
 
@@ -124,7 +131,7 @@ def slotine_li_groups(handles, result) -> list[Group]:
     t, theta = result.adapted_parameters()["theta_hat"]
     return [
         Group(name, t, theta[:, [k]], controller.lower[[k]], controller.upper[[k]],
-              "projection", "")
+              "projection", "", controller.layer[[k]])
         for k, name in enumerate(controller.parameter_names)
     ]
 
@@ -160,6 +167,10 @@ def group_summary(g: Group, drift_window_s: float) -> dict:
     drift = np.abs(x[-1] - x[k0])
     excursion = x.max(axis=0) - x.min(axis=0)
     moving = excursion > 0
+    in_layer = None
+    if g.layer is not None:  # samples where the projection can act on some component
+        near = (x - g.lower < g.layer) | (g.upper - x < g.layer)
+        in_layer = float(np.mean(np.any(near, axis=1)))
     return {
         "group": g.name, "count": int(x.shape[1]), "bound": g.bound, "unit": g.unit,
         "lower": float(g.lower.min()), "upper": float(g.upper.max()),
@@ -167,6 +178,7 @@ def group_summary(g: Group, drift_window_s: float) -> dict:
         "closest_to_bound_fraction": margin,
         "max_violation": violation, "inside": violation == 0.0,
         "fixed": fixed,
+        "in_layer_fraction": in_layer,
         "drift_window_s": [float(g.t[k0]), float(t_end)],
         "drift_abs": float(np.max(drift)),
         # max_k drift_k / width_k over the parameters with a finite bound of non-zero width
@@ -177,6 +189,24 @@ def group_summary(g: Group, drift_window_s: float) -> dict:
     }
 
 
+def case_summary(s, drift_window_s: float) -> dict:
+    """Run scenario ``s`` as it is and summarise every adapted parameter group."""
+    handles = build_diagram(s)
+    result = run(handles)
+    if s.controller.kind == "slotine_li":
+        groups = slotine_li_groups(handles, result)
+    else:
+        groups = rbfn_groups(handles, result)
+    rms = result.metrics["ee_rms_error_m"]
+    return {
+        "controller": s.controller.kind,
+        "law": s.controller.rbfn.law if s.controller.kind.startswith("rbfn") else None,
+        "ee_rms_error_norm_m": math.hypot(rms["x"], rms["y"]),
+        "wall_time_s": result.metrics["wall_time_s"],
+        "groups": [group_summary(g, drift_window_s) for g in groups],
+    }
+
+
 def study(cases=CASES, duration_s: float = 60.0, drift_window_s: float = 10.0) -> dict:
     """Run each case on SAP (1 ms) for ``duration_s`` and summarise every parameter group."""
     out = {"duration_s": duration_s, "drift_window_s": drift_window_s, "cases": {}}
@@ -184,20 +214,7 @@ def study(cases=CASES, duration_s: float = 60.0, drift_window_s: float = 10.0) -
         s = load_scenario(case)
         s.plant.kind = "sap"
         s.duration_s = duration_s
-        handles = build_diagram(s)
-        result = run(handles)
-        if s.controller.kind == "slotine_li":
-            groups = slotine_li_groups(handles, result)
-        else:
-            groups = rbfn_groups(handles, result)
-        rms = result.metrics["ee_rms_error_m"]
-        out["cases"][case] = {
-            "controller": s.controller.kind,
-            "law": s.controller.rbfn.law if s.controller.kind.startswith("rbfn") else None,
-            "ee_rms_error_norm_m": math.hypot(rms["x"], rms["y"]),
-            "wall_time_s": result.metrics["wall_time_s"],
-            "groups": [group_summary(g, drift_window_s) for g in groups],
-        }
+        out["cases"][case] = case_summary(s, drift_window_s)
     return out
 
 
@@ -217,10 +234,13 @@ def table(summary: dict) -> str:
     ]
     for case, entry in summary["cases"].items():
         for g in entry["groups"]:
+            share = g["in_layer_fraction"]
+            layer = "-" if share is None else f"{share:.0%}"
             lines.append(
                 f"{case:18s} {g['group'][:56]:56s} {g['count']:3d} {g['bound']:10s} "
                 f"{g['lower']:9.4g} {g['upper']:9.4g} {g['min']:10.4g} {g['max']:10.4g} "
                 f"{_fmt(g['closest_to_bound_fraction']):>8s} "
+                f"{layer:>6s} "
                 f"{'yes' if g['inside'] else 'NO':>6s} {g['drift_abs']:9.2e} "
                 f"{_fmt(g['drift_rel_bound'], 2):>8s} {_fmt(g['drift_rel_excursion'], 2):>8s}"
             )
@@ -231,8 +251,9 @@ def table(summary: dict) -> str:
     lines.append(
         "lower/upper: the bound's extremes over the group; closest: min over [0, T] and the "
         "group of the distance to the nearer finite bound / the bound's width (0: on it, < 0: "
-        "outside); /width: max of drift / the bound's width; /exc: max of drift / the "
-        "parameter's own excursion over [0, T]"
+        "outside); layer: share of the samples with a component inside the projection's "
+        "boundary layer (where it can act); /width: max of drift / the bound's width; /exc: max "
+        "of drift / the parameter's own excursion over [0, T]"
     )
     used = dict.fromkeys(g["bound"] for e in summary["cases"].values() for g in e["groups"])
     lines += [f"  {tag}: {BOUNDS[tag]}" for tag in used]

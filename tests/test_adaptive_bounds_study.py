@@ -82,3 +82,46 @@ def test_the_checker_flags_a_parameter_outside_its_bound():
     assert g["drift_abs"] == pytest.approx(0.6, abs=1e-12)
     assert g["drift_rel_bound"] == pytest.approx(0.6, abs=1e-12)
     assert g["drift_rel_excursion"] == pytest.approx(0.5, abs=1e-12)
+
+
+COULOMB_MAX_NM = 0.05  # N m, tight bounds for the Slotine-Li run
+BIAS_MAX_NM = 0.3  # N m
+WEIGHT_BOUND_NM = 1.0  # N m, ||W_i|| for the RBFN run
+
+
+def _tight(case: str):
+    """``case`` for 1.5 s with bounds the run presses against (measured without them: the
+    Slotine-Li Coulomb estimates rise to 0.09-0.13 N m and the constant torques reach
+    -0.43 / +0.88 N m in 1.5 s; the circle_rbfn_tuned weights reach entries of 1.9-2.4 N m
+    in 3 s). Slotine-Li's rates are kept at the nominal box's (Gamma scales with the box
+    otherwise), so that only the bounds change."""
+    s = study_module.load_scenario(case)
+    s.plant.kind = "sap"
+    s.duration_s = 1.5
+    if s.controller.kind == "slotine_li":
+        gamma = study_module.build_diagram(s).systems["slotine_li"].gamma
+        s.controller.slotine_li.learning_rates = gamma.tolist()
+        s.controller.slotine_li.coulomb_max_Nm = COULOMB_MAX_NM
+        s.controller.slotine_li.bias_max_Nm = BIAS_MAX_NM
+    else:
+        s.controller.rbfn.weight_bound = WEIGHT_BOUND_NM
+    return s
+
+
+@pytest.mark.parametrize("case", ["circle_slotine_li", "circle_rbfn_tuned"])
+def test_the_projection_holds_bounds_the_run_presses_against(case):
+    # On the nominal cases the projections are never needed (the bounds are far); here they
+    # are: the parameters run into the bound and must stop there.
+    groups = {g["group"]: g for g in study_module.case_summary(_tight(case), 0.5)["groups"]}
+    for name, g in groups.items():
+        assert g["inside"], (name, g["max_violation"])
+    if case == "circle_slotine_li":
+        pressed = [groups["coulomb_Nm[0]"], groups["coulomb_Nm[1]"]]
+        pressed += [groups["bias_Nm[0]"], groups["bias_Nm[1]"]]
+    else:
+        pressed = [groups["||W_1||"], groups["||W_2||"]]
+    # pressed hard: each comes within 1 % of the bound's width of its upper bound (measured
+    # 0.2 % for the Coulomb estimates, 0.07 % for the constant torques, 3e-5 of ||W||'s bound):
+    # without the projection they would pass it (unbounded, they reach twice these bounds)
+    for g in pressed:
+        assert g["upper"] - g["max"] < 0.01 * (g["upper"] - g["lower"]), (g["group"], g["max"])
