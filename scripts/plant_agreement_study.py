@@ -8,6 +8,14 @@ For each case (its own duration unless ``--duration``), runs the reduced continu
 (the scenario's error-controlled integrator) and the SAP plant at each step, and prints the
 end-effector RMS errors over the metric window [0.5 s, T] (x, y and their norm) and the
 relative difference ``(SAP - reduced) / reduced`` of each. The target: within 10 % at 1 ms.
+Since a difference of RMS values can pass through zero, it also prints the difference of the
+trajectories, ``traj = RMS_t |e_SAP(t) - e_reduced(t)| / RMS_t |e_reduced(t)|`` over the
+window (e the end-effector error vector, both logged at the same 1 ms instants), a norm that
+shrinks only if the runs approach each other.
+
+The reduced plant is the reference: its error-controlled integrator (RK3 at the scenario's
+accuracy 1e-4) gives the same RMS errors to ~1e-7 relative as at accuracy 1e-5 and 1e-6
+(measured on all four cases), so its own integration error is far below the differences here.
 
 Convergence: SAP's step is first order in h (the discrete plant's semi-implicit step, the
 plant's explicit friction and the zero-order hold of the torque over a step), so if SAP tends
@@ -34,6 +42,7 @@ CASES = ("linear_rbfn_tuned", "circle_rbfn_tuned", "linear_slotine_li", "circle_
 STEPS_MS = (1.0, 0.5, 0.25)
 TARGET = 0.10  # the issue's agreement target at 1 ms, relative
 KEYS = ("norm", "x", "y")
+ORDER_KEYS = KEYS + ("traj",)
 
 
 def run_case(case: str, plant: str, step_s: float | None, duration_s: float | None) -> dict:
@@ -46,8 +55,20 @@ def run_case(case: str, plant: str, step_s: float | None, duration_s: float | No
         s.duration_s = duration_s
     r = simulate(s)
     rms = r.metrics["ee_rms_error_m"]
+    window = r.t >= s.metric_window_start_s
     return {"x": rms["x"], "y": rms["y"], "norm": math.hypot(rms["x"], rms["y"]),
-            "wall_time_s": r.metrics["wall_time_s"], "duration_s": s.duration_s}
+            "wall_time_s": r.metrics["wall_time_s"], "duration_s": s.duration_s,
+            "t": r.t[window], "e": (r.p - r.p_d)[window]}
+
+
+def trajectory_difference(run: dict, reference: dict) -> float:
+    """RMS over the window of |e_run - e_reference|, relative to the reference's RMS |e|."""
+    if run["t"].shape != reference["t"].shape or not np.allclose(
+        run["t"], reference["t"], rtol=0, atol=1e-9
+    ):
+        raise RuntimeError("the runs are not logged at the same instants")
+    diff = np.sqrt(np.mean(np.sum((run["e"] - reference["e"]) ** 2, axis=1)))
+    return float(diff / np.sqrt(np.mean(np.sum(reference["e"] ** 2, axis=1))))
 
 
 def _job(args):
@@ -63,10 +84,10 @@ def fitted_order(steps: list[float], differences: list[float]) -> float | None:
 
 
 def richardson(steps: list[float], values: list[float]) -> tuple[float | None, float | None]:
-    """(limit, order) from the first three values at steps h, h/2, h/4 (None if not so)."""
-    if len(steps) < 3 or not np.allclose(np.diff(np.log2(steps[:3])), -1.0):
+    """(limit, order) from the last three values, at steps h, h/2, h/4 (None if not so)."""
+    if len(steps) < 3 or not np.allclose(np.diff(np.log2(steps[-3:])), -1.0):
         return None, None
-    a, b, c = values[:3]
+    a, b, c = values[-3:]
     if (a - b) * (b - c) <= 0:  # not monotone: no asymptotic regime to extrapolate
         return None, None
     p = math.log2((a - b) / (b - c))
@@ -88,13 +109,16 @@ def study(cases=CASES, steps_ms=STEPS_MS, duration_s=None, jobs: int = 1) -> dic
         sap = [done[(case, "sap", 1e-3 * h, duration_s)] for h in steps_ms]
         entry = {"duration_s": reduced["duration_s"], "reduced": reduced, "sap": {}}
         for h, m in zip(steps_ms, sap, strict=True):
-            m = dict(m)
+            m = {k: v for k, v in m.items() if k not in ("t", "e")}
             m["rel_diff"] = {k: (m[k] - reduced[k]) / reduced[k] for k in KEYS}
+            m["rel_diff"]["traj"] = trajectory_difference(
+                done[(case, "sap", 1e-3 * h, duration_s)], reduced)
             entry["sap"][f"{h:g}"] = m
+        entry["reduced"] = {k: v for k, v in reduced.items() if k not in ("t", "e")}
         entry["order"] = {
             k: fitted_order(list(steps_ms), [entry["sap"][f"{h:g}"]["rel_diff"][k]
                                              for h in steps_ms])
-            for k in KEYS
+            for k in ORDER_KEYS
         }
         limits = {}
         for k in KEYS:
@@ -104,7 +128,7 @@ def study(cases=CASES, steps_ms=STEPS_MS, duration_s=None, jobs: int = 1) -> dic
                          else (limit - reduced[k]) / reduced[k]}
         entry["extrapolated"] = limits
         first = entry["sap"][f"{steps_ms[0]:g}"]["rel_diff"]
-        entry["within_target_at_largest_step"] = all(abs(first[k]) <= TARGET for k in KEYS)
+        entry["missed_at_largest_step"] = [k for k in KEYS if abs(first[k]) > TARGET]
         out["cases"][case] = entry
     return out
 
@@ -119,24 +143,27 @@ def table(summary: dict) -> str:
         "end-effector RMS error over [0.5 s, T]: reduced continuous plant against SAP at each "
         "step; difference (SAP - reduced) / reduced",
         f"{'case':18s} {'plant':13s} {'RMS x [um]':>11s} {'RMS y [um]':>11s} "
-        f"{'norm [um]':>10s} {'d x':>8s} {'d y':>8s} {'d norm':>8s} {'wall [s]':>8s}",
+        f"{'norm [um]':>10s} {'d x':>8s} {'d y':>8s} {'d norm':>8s} {'traj':>7s} "
+        f"{'wall [s]':>8s}",
     ]
     for case, e in summary["cases"].items():
         r = e["reduced"]
         lines.append(f"{case:18s} {'reduced':13s} {1e6 * r['x']:11.2f} {1e6 * r['y']:11.2f} "
-                     f"{1e6 * r['norm']:10.2f} {'':8s} {'':8s} {'':8s} {r['wall_time_s']:8.1f}")
+                     f"{1e6 * r['norm']:10.2f} {'':8s} {'':8s} {'':8s} {'':7s} "
+                     f"{r['wall_time_s']:8.1f}")
         for h in steps:
             m = e["sap"][f"{h:g}"]
             d = m["rel_diff"]
             lines.append(
                 f"{'':18s} {f'SAP {h:g} ms':13s} {1e6 * m['x']:11.2f} {1e6 * m['y']:11.2f} "
                 f"{1e6 * m['norm']:10.2f} {_pct(d['x']):>8s} {_pct(d['y']):>8s} "
-                f"{_pct(d['norm']):>8s} {m['wall_time_s']:8.1f}"
+                f"{_pct(d['norm']):>8s} {100 * d['traj']:6.1f}% {m['wall_time_s']:8.1f}"
             )
         o, x = e["order"], e["extrapolated"]
         lines.append(
             f"{'':18s} {'order':13s} "
-            + " ".join(f"{k} {o[k]:.2f}" if o[k] is not None else f"{k} -" for k in KEYS)
+            + " ".join(f"{k} {o[k]:.2f}" if o[k] is not None else f"{k} -"
+                       for k in ORDER_KEYS)
             + "  (slope of log|d| vs log h)"
         )
         limits = []
@@ -147,9 +174,10 @@ def table(summary: dict) -> str:
                 limits.append(f"{k} {1e6 * x[k]['sap_limit']:.2f} um "
                               f"({_pct(x[k]['rel_diff'])}, p {x[k]['order']:.2f})")
         lines.append(f"{'':18s} {'SAP h -> 0':13s} " + "  ".join(limits))
-        verdict = "within" if e["within_target_at_largest_step"] else "MISSES"
-        lines.append(f"{'':18s} SAP {steps[0]:g} ms {verdict} the {100 * TARGET:.0f} % target "
-                     f"(norm and both components)")
+        missed = e["missed_at_largest_step"]
+        verdict = (f"MISSES the {100 * TARGET:.0f} % target on {', '.join(missed)}" if missed
+                   else f"within the {100 * TARGET:.0f} % target (norm and both components)")
+        lines.append(f"{'':18s} SAP {steps[0]:g} ms {verdict}")
     return "\n".join(lines)
 
 
