@@ -56,9 +56,10 @@ class Group:
     bound: str  # what the bound is and where it comes from
     unit: str
     layer: np.ndarray | None = None  # (n,) the projection's boundary layer (None: none)
+    span: np.ndarray | None = None  # (n,) the bound's width for relative figures (None: the box)
 
     def width(self) -> np.ndarray:
-        return self.upper - self.lower
+        return self.upper - self.lower if self.span is None else self.span
 
 
 def _box(n, lower, upper) -> tuple[np.ndarray, np.ndarray]:
@@ -78,10 +79,13 @@ def rbfn_groups(handles, result) -> list[Group]:
         w = W[:, i, :]
         w0 = np.abs(w[0])
         if math.isfinite(cfg.weight_bound):
+            # a ball: the norm has an upper bound only (its width, for relative figures, is
+            # the bound)
             norm = np.linalg.norm(w, axis=-1)[:, np.newaxis]
-            lo, up = _box(1, 0.0, cfg.weight_bound)
+            lo, up = _box(1, -np.inf, cfg.weight_bound)
             layer = np.full(1, cfg.projection_layer * cfg.weight_bound)
-            groups.append(Group(f"||W_{i + 1}||", t, norm, lo, up, "projection", "N m", layer))
+            groups.append(Group(f"||W_{i + 1}||", t, norm, lo, up, "projection", "N m", layer,
+                                span=up.copy()))
             continue
         if cfg.law == "paper":
             cap, bound = np.maximum(w0, 1.0), "law (30)"
@@ -151,6 +155,10 @@ BOUNDS = {
 }
 
 
+def _finite(value) -> float | None:
+    return float(value) if math.isfinite(value) else None
+
+
 def group_summary(g: Group, drift_window_s: float) -> dict:
     """Range, closest approach to a bound, violation and end drift of one group."""
     x = g.values
@@ -173,7 +181,8 @@ def group_summary(g: Group, drift_window_s: float) -> dict:
         in_layer = float(np.mean(np.any(near, axis=1)))
     return {
         "group": g.name, "count": int(x.shape[1]), "bound": g.bound, "unit": g.unit,
-        "lower": float(g.lower.min()), "upper": float(g.upper.max()),
+        # the bound's extremes over the group (None: infinite)
+        "lower": _finite(g.lower.min()), "upper": _finite(g.upper.max()),
         "min": float(x.min()), "max": float(x.max()),
         "closest_to_bound_fraction": margin,
         "max_violation": violation, "inside": violation == 0.0,
@@ -238,7 +247,8 @@ def table(summary: dict) -> str:
             layer = "-" if share is None else f"{share:.0%}"
             lines.append(
                 f"{case:18s} {g['group'][:56]:56s} {g['count']:3d} {g['bound']:10s} "
-                f"{g['lower']:9.4g} {g['upper']:9.4g} {g['min']:10.4g} {g['max']:10.4g} "
+                f"{_fmt(g['lower'], 4):>9s} {_fmt(g['upper'], 4):>9s} "
+                f"{g['min']:10.4g} {g['max']:10.4g} "
                 f"{_fmt(g['closest_to_bound_fraction']):>8s} "
                 f"{layer:>6s} "
                 f"{'yes' if g['inside'] else 'NO':>6s} {g['drift_abs']:9.2e} "

@@ -124,4 +124,5 @@ def test_the_projection_holds_bounds_the_run_presses_against(case):
     # 0.2 % for the Coulomb estimates, 0.07 % for the constant torques, 3e-5 of ||W||'s bound):
     # without the projection they would pass it (unbounded, they reach twice these bounds)
     for g in pressed:
-        assert g["upper"] - g["max"] < 0.01 * (g["upper"] - g["lower"]), (g["group"], g["max"])
+        width = g["upper"] - (g["lower"] or 0.0)  # a ball's norm has no lower bound: 0
+        assert g["upper"] - g["max"] < 0.01 * width, (g["group"], g["max"])
