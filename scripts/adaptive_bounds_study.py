@@ -2,6 +2,7 @@
 
 Run:  python scripts/adaptive_bounds_study.py [--duration 60] [--drift-window 10]
           [--cases circle_rbfn_tuned circle_slotine_li circle_full] [--json OUT.json]
+      python scripts/adaptive_bounds_study.py --table-from OUT.json   (reprint, no run)
 
 For every adapted parameter group of each case (SAP plant at 1 ms, the scenario otherwise as
 it is), prints the bound that applies, the range the group took over [0, T], the closest
@@ -238,13 +239,13 @@ def table(summary: dict) -> str:
         f"adapted parameters over a {summary['duration_s']:g} s circle run (SAP, 1 ms); drift: "
         f"max_k |x_k(T) - x_k(T - {w:g} s)|",
         f"{'case':18s} {'group':56s} {'n':>3s} {'bound':10s} {'lower':>9s} {'upper':>9s} "
-        f"{'min':>10s} {'max':>10s} {'closest':>8s} {'inside':>6s} {'drift':>9s} "
+        f"{'min':>10s} {'max':>10s} {'closest':>8s} {'layer':>6s} {'inside':>6s} {'drift':>9s} "
         f"{'/width':>8s} {'/exc':>8s}",
     ]
     for case, entry in summary["cases"].items():
         for g in entry["groups"]:
             share = g["in_layer_fraction"]
-            layer = "-" if share is None else f"{share:.0%}"
+            layer = "-" if share is None else f"{share:.1%}"
             lines.append(
                 f"{case:18s} {g['group'][:56]:56s} {g['count']:3d} {g['bound']:10s} "
                 f"{_fmt(g['lower'], 4):>9s} {_fmt(g['upper'], 4):>9s} "
@@ -276,7 +277,13 @@ def main() -> None:
     parser.add_argument("--drift-window", type=float, default=10.0, help="s, the end window")
     parser.add_argument("--cases", nargs="*", default=list(CASES))
     parser.add_argument("--json", default=None, help="write the summary to this JSON file")
+    parser.add_argument("--table-from", default=None,
+                        help="print the table of a JSON file written by --json; run nothing")
     args = parser.parse_args()
+    if args.table_from:
+        with open(args.table_from) as f:
+            print(table(json.load(f)))
+        return
     summary = study(args.cases, args.duration, min(args.drift_window, args.duration))
     print(table(summary))
     if args.json:

@@ -3,6 +3,7 @@
 Run:  python scripts/plant_agreement_study.py [--steps-ms 1 0.5 0.25] [--duration T]
           [--cases linear_rbfn_tuned circle_rbfn_tuned linear_slotine_li circle_slotine_li]
           [--jobs N] [--json OUT.json]
+      python scripts/plant_agreement_study.py --table-from OUT.json   (reprint, no run)
 
 For each case (its own duration unless ``--duration``), runs the reduced continuous plant
 (the scenario's error-controlled integrator) and the SAP plant at each step, and prints the
@@ -189,7 +190,13 @@ def main() -> None:
                         help="s, override every case's duration")
     parser.add_argument("--jobs", type=int, default=1, help="worker processes")
     parser.add_argument("--json", default=None, help="write the summary to this JSON file")
+    parser.add_argument("--table-from", default=None,
+                        help="print the table of a JSON file written by --json; run nothing")
     args = parser.parse_args()
+    if args.table_from:
+        with open(args.table_from) as f:
+            print(table(json.load(f)))
+        return
     summary = study(args.cases, args.steps_ms, args.duration, args.jobs)
     print(table(summary))
     if args.json:
