@@ -25,7 +25,7 @@ import numpy as np
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import Adder, Demultiplexer, LogVectorOutput, MatrixGain
 
-from .fivebar import FiveBar
+from .model import load_model
 from .plants import PlantHandles, add_plant, initial_state
 from .scenario import Scenario, validate_scenario
 from .systems.computed_torque_reference import ComputedTorqueReference
@@ -36,7 +36,7 @@ from .systems.rbfn_bank import RbfnBank
 from .systems.sliding_reference import SlidingReference
 from .systems.slotine_li import SlotineLiController
 from .systems.trajectory_source import TrajectorySource
-from .trajectories import CirclePath, LinearPath, check_path
+from .trajectories import CirclePath, HelixPath, LinearPath, SplinePath, check_path
 
 
 @dataclass
@@ -46,9 +46,9 @@ class DiagramHandles:
     diagram: object
     scenario: Scenario
     plant: PlantHandles
-    true_model: FiveBar
-    nominal_model: FiveBar
-    path: object  # LinearPath | CirclePath
+    true_model: object  # FiveBar | MechanismModel (drake_rbfn.model)
+    nominal_model: object
+    path: object  # LinearPath | CirclePath | HelixPath | SplinePath
     systems: dict  # name -> LeafSystem
     loggers: dict  # name -> VectorLogSink
     initial_state: tuple[np.ndarray, np.ndarray]  # (q_O, v_O) of the plant
@@ -62,6 +62,16 @@ def make_path(scenario: Scenario):
     f = t.speed_factor  # p_f(t) = p_1(f t)
     if t.kind == "linear":
         return LinearPath(start=t.start_m, end=t.end_m, duration_s=t.travel_time_s / f)
+    if t.kind == "spline":
+        return SplinePath(t.waypoints_m, [time / f for time in t.waypoint_times_s])
+    if t.kind == "helix":
+        return HelixPath(
+            center=t.center_m,
+            radius_m=t.radius_m,
+            angular_rate_rad_s=t.angular_rate_rad_s * f,
+            phase_rad=t.phase_rad,
+            pitch=t.pitch_m,
+        )
     return CirclePath(
         center=t.center_m,
         radius_m=t.radius_m,
@@ -70,22 +80,37 @@ def make_path(scenario: Scenario):
     )
 
 
+def _model_name(mechanism: str) -> str:
+    from pathlib import Path
+
+    return Path(mechanism).stem
+
+
 def build_diagram(
     scenario: Scenario,
     *,
     meshcat=None,
-    true_model: FiveBar | None = None,
-    nominal_model: FiveBar | None = None,
+    true_model=None,
+    nominal_model=None,
 ) -> DiagramHandles:
     """Build the closed loop of ``scenario`` (validated first, the path along its whole span).
 
     ``true_model`` / ``nominal_model`` may be passed to reuse already built models; they must
-    match ``scenario.plant.com_scale`` / ``scenario.controller.nominal_com_scale``.
+    match ``scenario.mechanism`` and ``scenario.plant.com_scale`` /
+    ``scenario.controller.nominal_com_scale``. The models come from
+    :func:`drake_rbfn.model.load_model` (the five-bar's closed form, or any mechanism's
+    numeric kinematics).
     """
     validate_scenario(scenario)
     s = scenario
-    true_model = true_model or FiveBar.paper(com_scale=s.plant.com_scale)
-    nominal_model = nominal_model or FiveBar.paper(com_scale=s.controller.nominal_com_scale)
+    true_model = true_model or load_model(s.mechanism, s.plant.com_scale)
+    nominal_model = nominal_model or load_model(s.mechanism, s.controller.nominal_com_scale)
+    for which, model in (("true_model", true_model), ("nominal_model", nominal_model)):
+        if getattr(model, "name", None) != _model_name(s.mechanism):
+            raise ValueError(
+                f"{which} is {getattr(model, 'name', None)!r}, not scenario.mechanism "
+                f"{s.mechanism!r}"
+            )
     if true_model.com_scale != s.plant.com_scale:
         raise ValueError("true_model.com_scale does not match scenario.plant.com_scale")
     if nominal_model.com_scale != s.controller.nominal_com_scale:
@@ -108,7 +133,7 @@ def build_diagram(
         friction=s.plant.friction,
         disturbance=s.plant.disturbance,
     )
-    na = len(plant.active_index)
+    na = true_model.num_active
     select = plant.active_state_selection
     systems = {}
 

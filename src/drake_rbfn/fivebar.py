@@ -19,7 +19,13 @@ import numpy as np
 
 from .dynamics import ActiveJointDynamics
 from .kinematics import DEFAULT_MIN_MARGIN, FiveBarGeometry, FiveBarKinematics
-from .mechanism import fivebar_urdf, make_open_chain_plant, read_loop_closures, scaled_urdf_text
+from .mechanism import (
+    fivebar_urdf,
+    make_discrete_plant,
+    make_open_chain_plant,
+    read_loop_closures,
+    scaled_urdf_text,
+)
 
 ACTIVE_JOINTS = ("a1", "a2")
 PASSIVE_JOINTS = ("p1", "p2")
@@ -45,7 +51,17 @@ def geometry_from_plant(plant, closures) -> FiveBarGeometry:
 
 
 class FiveBar:
-    """Five-bar model: closed-form kinematics plus general (MultibodyPlant) dynamics."""
+    """Five-bar model: closed-form kinematics plus general (MultibodyPlant) dynamics.
+
+    It has the interface of every mechanism model (:mod:`drake_rbfn.model`): the closed form
+    is the five-bar's fast path.
+    """
+
+    name = "fivebar"
+    active_joints = ACTIVE_JOINTS
+    task_coordinates = ("x", "y")
+    translation_index = np.array([0, 1])
+    assembly_mode = "elbows-out"
 
     def __init__(
         self,
@@ -67,6 +83,10 @@ class FiveBar:
         }
         self.active_index = np.array([self.position_index[n] for n in ACTIVE_JOINTS])
         self.passive_index = np.array([self.position_index[n] for n in PASSIVE_JOINTS])
+        self.active_q_index = self.active_index
+        self.active_v_index = np.array(
+            [self.plant.GetJointByName(n).velocity_start() for n in ACTIVE_JOINTS]
+        )
         self._passive_order = np.argsort(self.passive_index)
         self.dynamics = ActiveJointDynamics(
             self.plant,
@@ -85,6 +105,18 @@ class FiveBar:
     @property
     def num_positions(self) -> int:
         return self.plant.num_positions()
+
+    @property
+    def num_velocities(self) -> int:
+        return self.plant.num_velocities()
+
+    @property
+    def num_active(self) -> int:
+        return len(ACTIVE_JOINTS)
+
+    def add_discrete_plant(self, builder, *, time_step_s: float):
+        """The SAP plant of the (COM-scaled) URDF, loop closed by its ball constraint."""
+        return make_discrete_plant(builder, self.urdf_text, time_step_s=time_step_s)
 
     # ------------------------------------------------------------------ kinematics
     def inverse_kinematics(self, p) -> np.ndarray:

@@ -1,9 +1,12 @@
-"""The two plants of the five-bar and their consistent initial state.
+"""The two plants of a mechanism and their consistent initial state.
 
-* ``"sap"``: the reference plant, a discrete MultibodyPlant (SAP) of ``models/fivebar.urdf``
-  with the loop closed by the URDF's ball constraint. Drake supports constraints only in
-  discrete SAP plants. The simulator's error-controlled integrator integrates the
-  controllers' continuous states between the plant's steps.
+The mechanism is a model of :mod:`drake_rbfn.model` (the five-bar's
+:class:`~drake_rbfn.fivebar.FiveBar`, or :class:`~drake_rbfn.model.MechanismModel`).
+
+* ``"sap"``: the reference plant, a discrete MultibodyPlant (SAP) of the mechanism's URDF
+  (e.g. ``models/fivebar.urdf``) with the loops closed by its ball constraints. Drake
+  supports constraints only in discrete SAP plants. The simulator's error-controlled
+  integrator integrates the controllers' continuous states between the plant's steps.
 * ``"reduced"``: :class:`~drake_rbfn.systems.reduced_plant.ReducedPlant`, the exact reduced
   closed-chain dynamics in (q_a, v_a), continuous; an independent cross-check of the SAP plant
   and a fully error-controlled alternative.
@@ -19,8 +22,6 @@ import numpy as np
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import Adder
 
-from .fivebar import ACTIVE_JOINTS, FiveBar
-from .mechanism import make_discrete_plant
 from .systems.disturbance import StepDisturbance
 from .systems.joint_friction import JointFriction
 from .systems.reduced_plant import ReducedPlant
@@ -48,7 +49,8 @@ class FrictionConfig:
 class DisturbanceConfig:
     """Step disturbance d_a(t) = magnitude for t >= start_time (stays on)."""
 
-    magnitude_Nm: list[float] = field(default_factory=lambda: [1.0, 1.0])  # N m per active joint
+    # N m (N for a prismatic joint) per active joint, Na values
+    magnitude_Nm: list[float] = field(default_factory=lambda: [1.0, 1.0])
     start_time_s: float = 2.5  # s
 
 
@@ -64,8 +66,10 @@ class PlantHandles:
     state_port: object
     actuation_port: object
     num_positions: int
-    active_index: np.ndarray
+    active_index: np.ndarray  # velocity indices of the actuated joints (= active_v_index)
     active_state_selection: np.ndarray  # [q_O; v_O] -> [q_a; v_a]
+    active_q_index: np.ndarray | None = None  # position indices of the actuated joints
+    active_v_index: np.ndarray | None = None  # velocity indices of the actuated joints
 
     def set_initial_state(self, root_context, q_O, v_O) -> None:
         """Write the plant state (MultibodyPlant layout) into the diagram's ``root_context``.
@@ -78,12 +82,14 @@ class PlantHandles:
         if self.kind == "sap":
             self.plant.SetPositionsAndVelocities(context, np.concatenate([q_O, v_O]))
         else:
-            self.plant.set_active_state(context, q_O[self.active_index], v_O[self.active_index])
+            self.plant.set_active_state(
+                context, q_O[self.active_q_index], v_O[self.active_v_index]
+            )
 
 
 def add_plant(
     builder: DiagramBuilder,
-    bar: FiveBar,
+    bar,
     *,
     kind: str = "sap",
     time_step_s: float = 1e-3,
@@ -92,24 +98,27 @@ def add_plant(
 ) -> PlantHandles:
     """Add the plant ``kind`` with its friction and disturbance to ``builder``.
 
-    ``bar`` supplies the (true) model: the reduced plant integrates its dynamics, and the SAP
-    plant is parsed from its (COM-scaled) URDF text.
+    ``bar`` supplies the (true) model (:func:`drake_rbfn.model.load_model`): the reduced plant
+    integrates its dynamics, and the SAP plant is parsed from its (COM-scaled) URDF text with
+    its loop closures. Friction and disturbance act on its ``Na`` active joints.
     """
     if kind not in PLANT_KINDS:
         raise ValueError(f"plant kind = {kind!r}: expected one of {', '.join(PLANT_KINDS)}")
     friction = friction or FrictionConfig()
     disturbance = disturbance or DisturbanceConfig()
-    n = bar.num_positions
+    n = bar.num_velocities  # generalized forces: one per velocity
     scene_graph = None
     if kind == "sap":
-        plant, scene_graph = make_discrete_plant(builder, bar.urdf_text, time_step_s=time_step_s)
-        joints = [plant.GetJointByName(j) for j in ACTIVE_JOINTS]
+        plant, scene_graph = bar.add_discrete_plant(builder, time_step_s=time_step_s)
+        joints = [plant.GetJointByName(j) for j in bar.active_joints]
         active_index = np.array([j.velocity_start() for j in joints])
+        active_q_index = np.array([j.position_start() for j in joints])
         selection = plant.MakeStateSelectorMatrix([j.index() for j in joints])
     else:
         plant = builder.AddNamedSystem("plant", ReducedPlant(bar))
-        active_index = bar.active_index
-        joints = [bar.plant.GetJointByName(j) for j in ACTIVE_JOINTS]
+        active_index = bar.active_v_index
+        active_q_index = bar.active_q_index
+        joints = [bar.plant.GetJointByName(j) for j in bar.active_joints]
         selection = bar.plant.MakeStateSelectorMatrix([j.index() for j in joints])
     f_sys = builder.AddNamedSystem(
         "joint_friction",
@@ -144,22 +153,25 @@ def add_plant(
         disturbance=d_sys,
         state_port=state_port,
         actuation_port=plant.GetInputPort("actuation"),
-        num_positions=n,
+        num_positions=bar.num_positions,
         active_index=np.asarray(active_index),
         active_state_selection=selection,
+        active_q_index=np.asarray(active_q_index),
+        active_v_index=np.asarray(active_index),
     )
 
 
-def initial_state(bar: FiveBar, p0) -> tuple[np.ndarray, np.ndarray]:
-    """Plant state (q_O, v_O) at rest with the end-effector at ``p0`` (m); loop closed exactly."""
+def initial_state(bar, p0) -> tuple[np.ndarray, np.ndarray]:
+    """Plant state (q_O, v_O) at rest with the task coordinates ``p0`` (m; phi rad), from the
+    inverse kinematics; loop closed exactly."""
     q_O = bar.plant_positions_for_point(p0)
-    v_O = np.zeros_like(q_O)
+    v_O = np.zeros(bar.num_velocities)
     check_initial_state(bar, q_O, v_O)
     return q_O, v_O
 
 
 def check_initial_state(
-    bar: FiveBar, q_O, v_O, *, tolerance_m: float = LOOP_CLOSURE_TOLERANCE_M
+    bar, q_O, v_O, *, tolerance_m: float = LOOP_CLOSURE_TOLERANCE_M
 ) -> None:
     """Reject a plant state that violates the loop closure or lies near a singularity.
 
@@ -168,9 +180,10 @@ def check_initial_state(
     """
     q_O = np.asarray(q_O, dtype=float)
     v_O = np.asarray(v_O, dtype=float)
-    n = bar.num_positions
-    if q_O.shape != (n,) or v_O.shape != (n,):
-        raise ValueError(f"initial state: q {q_O.shape}, v {v_O.shape}; expected ({n},) each")
+    n, nv = bar.num_positions, bar.num_velocities
+    if q_O.shape != (n,) or v_O.shape != (nv,):
+        expected = f"({n},) each" if n == nv else f"({n},) and ({nv},)"
+        raise ValueError(f"initial state: q {q_O.shape}, v {v_O.shape}; expected {expected}")
     if not (np.all(np.isfinite(q_O)) and np.all(np.isfinite(v_O))):
         raise ValueError(f"initial state q = {q_O.tolist()}, v = {v_O.tolist()}: not finite")
     gap = bar.loop_closure_error(q_O)
@@ -180,12 +193,12 @@ def check_initial_state(
             f"the constrained points are {gap:.3g} m apart (tolerance {tolerance_m:g} m); "
             "build it from an end-effector point with initial_state()"
         )
-    q_a = q_O[bar.active_index]
+    q_a = q_O[bar.active_q_index]
     # Raises for a singular pose or another working mode.
     q_expected = bar.plant_positions(q_a)
     if not np.allclose(q_expected, q_O, atol=1e-6):
         raise ValueError(
-            f"initial state q = {np.round(q_O, 6).tolist()} rad is not the elbows-out "
+            f"initial state q = {np.round(q_O, 6).tolist()} rad is not the {bar.assembly_mode} "
             f"assembly of its active angles (expected {np.round(q_expected, 6).tolist()})"
         )
     bar.dynamics.plant.SetPositions(bar.dynamics.context, q_O)

@@ -28,7 +28,7 @@ from .plants import PLANT_KINDS, DisturbanceConfig, FrictionConfig
 from .systems.rbfn_bank import RbfnConfig
 from .systems.slotine_li import SlotineLiConfig
 
-TRAJECTORY_KINDS = ("linear", "circle")
+TRAJECTORY_KINDS = ("linear", "circle", "helix", "spline")
 CONTROLLER_KINDS = ("ctc", "rbfn_weights", "rbfn_full", "slotine_li")
 PAPER_CASES = (
     "linear_ctc",
@@ -42,18 +42,28 @@ PAPER_CASES = (
 
 @dataclass
 class TrajectoryConfig:
-    """The desired end-effector path (task space, metres)."""
+    """The desired path in the mechanism's task coordinates (m; the 3-RRR's phi in rad).
 
-    kind: str = "circle"  # "linear" (quintic timing) or "circle"
+    Points have one value per task coordinate: (x, y) for the five-bar, (x, y, phi) for the
+    3-RRR, (x, y, z) for the Delta.
+    """
+
+    kind: str = "circle"  # "linear" (quintic timing), "circle", "helix" or "spline"
     # linear
     start_m: list[float] = field(default_factory=lambda: [0.04, 0.2])  # m
     end_m: list[float] = field(default_factory=lambda: [0.088, 0.136])  # m
     travel_time_s: float = 8.0  # s, quintic time scaling over [0, travel_time]
-    # circle
+    # circle (in x, y; a third coordinate held at the centre's) and helix
     center_m: list[float] = field(default_factory=lambda: [0.066, 0.16])  # m
     radius_m: float = 0.05  # m
     angular_rate_rad_s: float = math.pi  # rad/s
     phase_rad: float = math.pi / 2  # rad, angle of p_d(0) about the centre
+    # helix: the circle, its third coordinate moving by pitch per lap (m/lap; phi: rad/lap)
+    pitch_m: float = 0.0
+    # spline: C2 cubic spline through the waypoints (one point each) reached at the times,
+    # rest to rest, held before the first and after the last (trajectories.SplinePath)
+    waypoints_m: list[list[float]] = field(default_factory=list)
+    waypoint_times_s: list[float] = field(default_factory=list)  # s, strictly increasing
     # path speed f > 0: the same path run f times as fast, p_f(t) = p_1(f t) (the circle's
     # angular rate x f, the line's travel time / f). duration_s, the simulated time, is not
     # changed: to run the same motion time-scaled, set duration_s / f with it (the robustness
@@ -91,8 +101,11 @@ class Scenario:
     """One simulation case."""
 
     name: str = ""  # defaults to the file's stem
+    # models/NAME.yaml (fivebar, three_rrr, delta) or a mechanism description's path
+    mechanism: str = "fivebar"
     trajectory: TrajectoryConfig = field(default_factory=TrajectoryConfig)
-    initial_point_m: list[float] = field(default_factory=lambda: [0.071, 0.215])  # m, at rest
+    # task coordinates (m; phi rad) of the start, at rest
+    initial_point_m: list[float] = field(default_factory=lambda: [0.071, 0.215])
     duration_s: float = 10.0  # s
     controller: ControllerConfig = field(default_factory=ControllerConfig)
     plant: PlantConfig = field(default_factory=PlantConfig)
@@ -190,14 +203,28 @@ def _positive(value, where: str) -> None:
         raise ValueError(f"{where} = {value!r}: expected finite value(s) > 0")
 
 
-def _pair(value, where: str) -> None:
+_COUNT = {1: "one", 2: "two", 3: "three", 4: "four", 5: "five", 6: "six"}
+
+
+def _sized(value, n: int, where: str, what: str = "") -> None:
     values = np.asarray(value, dtype=float)
-    if values.shape != (2,) or not np.all(np.isfinite(values)):
-        raise ValueError(f"{where} = {value!r}: expected two finite numbers")
+    if values.shape != (n,) or not np.all(np.isfinite(values)):
+        raise ValueError(
+            f"{where} = {value!r}: expected {_COUNT.get(n, n)} finite numbers{what}"
+        )
 
 
 def validate_scenario(s: Scenario) -> None:
-    """Check every field's range (not yet the path against the workspace: see diagram)."""
+    """Check every field's range (not yet the path against the workspace: see diagram).
+
+    Sizes follow the mechanism: gains, friction-free per-joint lists and the disturbance have
+    one value per actuated joint (Na), points one per task coordinate.
+    """
+    from .model import mechanism_sizes
+
+    na, coordinates = mechanism_sizes(s.mechanism)
+    nt = len(coordinates)
+    of_task = "" if s.mechanism == "fivebar" else f" ({', '.join(coordinates)})"
     if s.trajectory.kind not in TRAJECTORY_KINDS:
         raise ValueError(
             f"trajectory.kind = {s.trajectory.kind!r}: expected one of {TRAJECTORY_KINDS}"
@@ -209,9 +236,35 @@ def validate_scenario(s: Scenario) -> None:
     if s.plant.kind not in PLANT_KINDS:
         raise ValueError(f"plant.kind = {s.plant.kind!r}: expected one of {PLANT_KINDS}")
     t = s.trajectory
+    used = {"linear": ("start_m", "end_m"), "circle": ("center_m",), "helix": ("center_m",),
+            "spline": ()}[t.kind]
     for name in ("start_m", "end_m", "center_m"):
-        _pair(getattr(t, name), f"trajectory.{name}")
-    _pair(s.initial_point_m, "initial_point_m")
+        value = getattr(t, name)
+        # a field the path does not use may keep its (five-bar) default of two numbers
+        n = nt if name in used or len(value) != 2 else 2
+        _sized(value, n, f"trajectory.{name}", of_task)
+    _sized(s.initial_point_m, nt, "initial_point_m", of_task)
+    if t.kind == "helix" and nt != 3:
+        raise ValueError(
+            f"trajectory.kind = 'helix' needs 3 task coordinates; mechanism {s.mechanism!r} "
+            f"has {nt} ({', '.join(coordinates)})"
+        )
+    if not np.isfinite(t.pitch_m):
+        raise ValueError(f"trajectory.pitch_m = {t.pitch_m!r}: not finite")
+    if t.kind == "spline":
+        if len(t.waypoints_m) < 2:
+            raise ValueError(
+                f"trajectory.waypoints_m = {t.waypoints_m!r}: expected at least 2 waypoints"
+            )
+        for k, point in enumerate(t.waypoints_m):
+            _sized(point, nt, f"trajectory.waypoints_m[{k}]", of_task)
+        times = np.asarray(t.waypoint_times_s, dtype=float)
+        if (times.shape != (len(t.waypoints_m),) or not np.all(np.isfinite(times))
+                or times[0] < 0 or np.any(np.diff(times) <= 0)):
+            raise ValueError(
+                f"trajectory.waypoint_times_s = {t.waypoint_times_s!r}: expected "
+                f"{len(t.waypoints_m)} strictly increasing times >= 0 s (one a waypoint)"
+            )
     _positive(t.travel_time_s, "trajectory.travel_time_s")
     _positive(t.radius_m, "trajectory.radius_m")
     _positive(t.speed_factor, "trajectory.speed_factor")
@@ -229,11 +282,14 @@ def validate_scenario(s: Scenario) -> None:
     _positive(c.nominal_com_scale, "controller.nominal_com_scale")
     for name in ("Kp", "Kv", "Lambda", "K"):
         _positive(getattr(c, name), f"controller.{name}")
-        if len(getattr(c, name)) != 2:
-            raise ValueError(f"controller.{name} = {getattr(c, name)!r}: expected 2 values")
+        if len(getattr(c, name)) != na:
+            raise ValueError(
+                f"controller.{name} = {getattr(c, name)!r}: expected {na} values (one per "
+                f"actuated joint of {s.mechanism})"
+            )
     if c.kind in ("rbfn_weights", "rbfn_full"):
         try:
-            c.rbfn.validate(2)
+            c.rbfn.validate(na)
         except ValueError as error:
             raise ValueError(f"controller.rbfn: {error}") from None
     if c.kind == "rbfn_weights":
@@ -257,7 +313,7 @@ def validate_scenario(s: Scenario) -> None:
         if not (np.isfinite(value) and value >= 0):
             raise ValueError(f"plant.friction.{name} = {value!r}: expected a finite value >= 0")
     _positive(f.sign_width_rad_s, "plant.friction.sign_width_rad_s")
-    _pair(p.disturbance.magnitude_Nm, "plant.disturbance.magnitude_Nm")
+    _sized(p.disturbance.magnitude_Nm, na, "plant.disturbance.magnitude_Nm")
     if not np.isfinite(p.disturbance.start_time_s):
         raise ValueError(
             f"plant.disturbance.start_time_s = {p.disturbance.start_time_s!r}: not finite"

@@ -21,14 +21,14 @@ class SimulationResult:
 
     scenario: Scenario
     t: np.ndarray  # (N,) s
-    q: np.ndarray  # (N, n) rad, plant positions (URDF joints)
-    v: np.ndarray  # (N, n) rad/s
+    q: np.ndarray  # (N, nq) rad, plant positions (URDF joints)
+    v: np.ndarray  # (N, nv) rad/s
     q_a: np.ndarray  # (N, Na) rad, active joints
     v_a: np.ndarray  # (N, Na) rad/s
     q_d: np.ndarray  # (N, Na) rad
     v_d: np.ndarray  # (N, Na) rad/s
-    p: np.ndarray  # (N, 2) m, end-effector
-    p_d: np.ndarray  # (N, 2) m
+    p: np.ndarray  # (N, nt) task coordinates (m; phi rad), e.g. the five-bar's end-effector
+    p_d: np.ndarray  # (N, nt) desired
     tau: np.ndarray  # (N, Na) N m, total actuation
     tau_parts: dict  # name -> (N, Na) N m: tau_nominal, tau_rbfn, tau_model, tau_pd
     loop_closure_error_m: np.ndarray  # (N,)
@@ -127,7 +127,8 @@ def _diverged(handles: DiagramHandles, context, cause: str) -> SimulationDiverge
     model = handles.true_model
     t_k, q = (t[good[-1]], x[good[-1], : model.num_positions]) if good.size else (
         0.0, handles.initial_state[0])
-    error = np.linalg.norm(model.end_effector(q) - handles.path.evaluate(float(t_k))[0])
+    e = model.end_effector(q) - handles.path.evaluate(float(t_k))[0]
+    error = np.linalg.norm(e[model.translation_index])  # translation only (m)
     return SimulationDivergedError(float(t_k), float(error), cause)
 
 
@@ -191,7 +192,8 @@ def run(
     model = handles.true_model
     n = model.num_positions
     q, v = x[:, :n], x[:, n:]
-    active = handles.plant.active_index
+    active_q = handles.plant.active_q_index
+    active_v = handles.plant.active_v_index
     q_d = _aligned(log("q_d"), t)
     p_d = _aligned(log("p_d"), t)
     tau = _aligned(log("tau"), t)
@@ -207,8 +209,8 @@ def run(
         t=t,
         q=q,
         v=v,
-        q_a=q[:, active],
-        v_a=v[:, active],
+        q_a=q[:, active_q],
+        v_a=v[:, active_v],
         q_d=q_d,
         v_d=_aligned(log("v_d"), t),
         p=p,
@@ -232,7 +234,8 @@ def run(
         "integrator_steps": int(integrator.get_num_steps_taken()),
     }
     result.metrics = {
-        **tracking_metrics(t, p, p_d, result.q_a, q_d, tau, window_start_s=s.metric_window_start_s),
+        **tracking_metrics(t, p, p_d, result.q_a, q_d, tau, window_start_s=s.metric_window_start_s,
+                           coordinates=model.task_coordinates),
         "max_loop_closure_error_m": float(gaps.max()),
         "wall_time_s": wall,
     }

@@ -25,7 +25,10 @@ import numpy as np
 from .kinematics import FiveBarKinematics
 
 PathSample = tuple[np.ndarray, np.ndarray, np.ndarray]
-"""(p, pdot, pddot): end-effector point (m), velocity (m/s) and acceleration (m/s^2), each (2,)."""
+"""(p, pdot, pddot): task coordinates (m; phi rad), their velocity and acceleration, each (n,).
+
+The task coordinates are the mechanism's (``x, y`` for the five-bar, ``x, y, phi`` for the
+3-RRR, ``x, y, z`` for the Delta)."""
 
 
 class TaskSpacePath(Protocol):
@@ -37,11 +40,13 @@ class TaskSpacePath(Protocol):
     # TrajectorySource uses it, when present, to tabulate the path in vectorised batches.
 
 
-def _finite_point(owner: str, name: str, value: Sequence[float]) -> tuple[float, float]:
+def _finite_point(owner: str, name: str, value: Sequence[float]) -> tuple[float, ...]:
     arr = np.asarray(value, dtype=float)
-    if arr.shape != (2,) or not np.all(np.isfinite(arr)):
-        raise ValueError(f"{owner}.{name} = {value!r}: expected 2 finite numbers (m)")
-    return (float(arr[0]), float(arr[1]))
+    if arr.ndim != 1 or not (2 <= arr.size <= 3) or not np.all(np.isfinite(arr)):
+        raise ValueError(
+            f"{owner}.{name} = {value!r}: expected 2 or 3 finite numbers (m; phi in rad)"
+        )
+    return tuple(float(x) for x in arr)
 
 
 def _finite(owner: str, name: str, value: float, *, positive: bool = False) -> float:
@@ -78,13 +83,17 @@ class LinearPath:
     for ``t < 0`` and at ``end`` for ``t > T``.
     """
 
-    start: tuple[float, float]  # m, end-effector point at t <= 0
-    end: tuple[float, float]  # m, end-effector point at t >= duration_s
+    start: tuple[float, ...]  # m (phi: rad), task coordinates at t <= 0
+    end: tuple[float, ...]  # m (phi: rad), task coordinates at t >= duration_s
     duration_s: float  # s, T > 0
 
     def __post_init__(self):
         object.__setattr__(self, "start", _finite_point("LinearPath", "start", self.start))
         object.__setattr__(self, "end", _finite_point("LinearPath", "end", self.end))
+        if len(self.start) != len(self.end):
+            raise ValueError(
+                f"LinearPath.end = {list(self.end)}: expected {len(self.start)} numbers, as start"
+            )
         object.__setattr__(
             self, "duration_s", _finite("LinearPath", "duration_s", self.duration_s, positive=True)
         )
@@ -101,7 +110,7 @@ class LinearPath:
         return a + d * s, d * (ds / T), d * (dds / T**2)
 
     def evaluate_many(self, t) -> PathSample:
-        """:meth:`evaluate` at each time of ``t`` (N,): arrays (N, 2), the same formulas."""
+        """:meth:`evaluate` at each time of ``t`` (N,): arrays (N, n), the same formulas."""
         T = self.duration_s
         u = np.clip(_times(t) / T, 0.0, 1.0)[:, None]
         s = u**3 * (10.0 + u * (-15.0 + 6.0 * u))
@@ -114,13 +123,15 @@ class LinearPath:
 
 @dataclass(frozen=True)
 class CirclePath:
-    """Circle ``p(t) = c + R [cos(phase + w t), sin(phase + w t)]``.
+    """Circle ``p(t) = c + R [cos(phase + w t), sin(phase + w t)]`` in the first two task
+    coordinates (x, y); a third coordinate (the 3-RRR's phi, the Delta's z) is held at the
+    centre's.
 
     The default phase pi/2 starts at the top of the circle (the paper's convention); a positive
     ``angular_rate_rad_s`` runs counter-clockwise.
     """
 
-    center: tuple[float, float]  # m, circle centre c
+    center: tuple[float, ...]  # m (phi: rad), circle centre c (2 or 3 task coordinates)
     radius_m: float  # m, R > 0
     angular_rate_rad_s: float  # rad/s, w (any sign; 0 holds the start point)
     phase_rad: float = math.pi / 2  # rad, polar angle of p(0) about c
@@ -137,25 +148,122 @@ class CirclePath:
         )
         object.__setattr__(self, "phase_rad", _finite("CirclePath", "phase_rad", self.phase_rad))
 
+    def _axial(self, t):
+        """(value, rate, acceleration) of the coordinates after x, y: held at the centre."""
+        c = np.array(self.center[2:])
+        return c, np.zeros_like(c), np.zeros_like(c)
+
     def evaluate(self, t: float) -> PathSample:
         """(p, pdot, pddot) at time ``t`` (s)."""
         R, w = self.radius_m, self.angular_rate_rad_s
-        phi = self.phase_rad + w * _time(t)
+        t = _time(t)
+        phi = self.phase_rad + w * t
         radial = np.array([math.cos(phi), math.sin(phi)])
         tangent = np.array([-radial[1], radial[0]])
-        return np.array(self.center) + R * radial, (R * w) * tangent, (-R * w * w) * radial
+        p = np.array(self.center[:2]) + R * radial
+        pd, pdd = (R * w) * tangent, (-R * w * w) * radial
+        if len(self.center) == 2:
+            return p, pd, pdd
+        z, zd, zdd = self._axial(t)
+        return np.r_[p, z], np.r_[pd, zd], np.r_[pdd, zdd]
 
     def evaluate_many(self, t) -> PathSample:
-        """:meth:`evaluate` at each time of ``t`` (N,): arrays (N, 2), the same formulas."""
+        """:meth:`evaluate` at each time of ``t`` (N,): arrays (N, n), the same formulas."""
         R, w = self.radius_m, self.angular_rate_rad_s
-        phi = self.phase_rad + w * _times(t)
+        t = _times(t)
+        phi = self.phase_rad + w * t
         radial = np.stack([np.cos(phi), np.sin(phi)], axis=1)
         tangent = np.stack([-radial[:, 1], radial[:, 0]], axis=1)
-        return np.array(self.center) + R * radial, (R * w) * tangent, (-R * w * w) * radial
+        p = np.array(self.center[:2]) + R * radial
+        pd, pdd = (R * w) * tangent, (-R * w * w) * radial
+        if len(self.center) == 2:
+            return p, pd, pdd
+        z, zd, zdd = (np.array([self._axial(tk)[k] for tk in t]) for k in range(3))
+        return np.c_[p, z], np.c_[pd, zd], np.c_[pdd, zdd]
+
+
+@dataclass(frozen=True)
+class HelixPath(CirclePath):
+    """Helix: the circle of :class:`CirclePath` in (x, y), the third coordinate moving at a
+    constant rate, ``pitch`` per lap: ``p_3(t) = c_3 + pitch (w t) / (2 pi)``.
+
+    For the Delta a helix along z (pitch in m per lap); on the 3-RRR the platform turns
+    (pitch in rad per lap).
+    """
+
+    pitch: float = 0.0  # m per lap (2 pi rad of the circle) of the third coordinate (phi: rad)
+
+    def __post_init__(self):
+        super().__post_init__()
+        if len(self.center) != 3:
+            raise ValueError(
+                f"HelixPath.center = {list(self.center)}: expected 3 task coordinates"
+            )
+        object.__setattr__(self, "pitch", _finite("HelixPath", "pitch", self.pitch))
+
+    def _axial(self, t):
+        rate = self.pitch * self.angular_rate_rad_s / (2.0 * math.pi)
+        return np.array([self.center[2] + rate * t]), np.array([rate]), np.zeros(1)
+
+
+class SplinePath:
+    """A C2 cubic spline through waypoints at given times, rest to rest.
+
+    Timing law: the waypoint ``k`` is reached at ``times_s[k]`` (strictly increasing, the
+    first >= 0); between them each coordinate is the cubic spline with continuous first and
+    second derivatives (Drake's ``PiecewisePolynomial.CubicWithContinuousSecondDerivatives``)
+    with zero velocity at the first and the last waypoint. The path is held at the first
+    waypoint before ``times_s[0]`` and at the last after ``times_s[-1]`` (zero velocity and
+    acceleration there; the acceleration jumps at both ends, as a clamped cubic spline's does).
+    """
+
+    def __init__(self, waypoints, times_s):
+        from pydrake.trajectories import PiecewisePolynomial
+
+        points = np.asarray(waypoints, dtype=float)
+        times = np.asarray(times_s, dtype=float)
+        if points.ndim != 2 or not (2 <= points.shape[1] <= 3) or points.shape[0] < 2:
+            raise ValueError(
+                f"SplinePath.waypoints = {np.asarray(waypoints).tolist()}: expected at least 2 "
+                "waypoints of 2 or 3 task coordinates each"
+            )
+        if not np.all(np.isfinite(points)):
+            raise ValueError(f"SplinePath.waypoints = {points.tolist()}: not all finite")
+        if times.shape != (points.shape[0],) or not np.all(np.isfinite(times)):
+            raise ValueError(
+                f"SplinePath.times_s = {np.asarray(times_s).tolist()}: expected "
+                f"{points.shape[0]} finite times (one a waypoint)"
+            )
+        if times[0] < 0 or np.any(np.diff(times) <= 0):
+            raise ValueError(
+                f"SplinePath.times_s = {times.tolist()}: expected strictly increasing times >= 0 s"
+            )
+        n = points.shape[1]
+        self.waypoints = points
+        self.times_s = times
+        zero = np.zeros((n, 1))
+        self._pp = PiecewisePolynomial.CubicWithContinuousSecondDerivatives(
+            times, points.T, zero, zero
+        )
+        self._d1 = self._pp.derivative(1)
+        self._d2 = self._pp.derivative(2)
+
+    def evaluate(self, t: float) -> PathSample:
+        """(p, pdot, pddot) at time ``t`` (s)."""
+        t = _time(t)
+        t0, t1 = self.times_s[0], self.times_s[-1]
+        if t <= t0 or t >= t1:
+            p = self.waypoints[0 if t <= t0 else -1].copy()
+            return p, np.zeros_like(p), np.zeros_like(p)
+        return (
+            self._pp.value(t).ravel(),
+            self._d1.value(t).ravel(),
+            self._d2.value(t).ravel(),
+        )
 
 
 def check_path(
-    kinematics: FiveBarKinematics,
+    kinematics,
     path: TaskSpacePath,
     duration_s: float,
     *,
@@ -178,8 +286,9 @@ def check_path(
         try:
             kinematics.inverse_kinematics_full(p)
         except ValueError as err:
+            point = ", ".join(f"{x:.6g}" for x in p)
             raise ValueError(
-                f"path leaves the workspace at t = {t:.6g} s, p = ({p[0]:.6g}, {p[1]:.6g}) m: {err}"
+                f"path leaves the workspace at t = {t:.6g} s, p = ({point}) m: {err}"
             ) from err
 
 

@@ -49,7 +49,8 @@ def divergence_check(handles, max_ee_error_m: float, reached: list | None = None
         xc = context.get_continuous_state_vector().CopyToVector()
         if not (np.all(np.isfinite(x)) and np.all(np.isfinite(xc))):
             return "divergence: non-finite state"
-        error = float(np.linalg.norm(model.end_effector(x[:n]) - handles.path.evaluate(t)[0]))
+        e = model.end_effector(x[:n]) - handles.path.evaluate(t)[0]
+        error = float(np.linalg.norm(e[model.translation_index]))  # translation only (m)
         if not error <= max_ee_error_m:
             return (
                 f"divergence: end-effector error {error:.4g} m > max_ee_error_m = "

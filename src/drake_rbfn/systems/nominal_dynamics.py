@@ -5,7 +5,6 @@ from __future__ import annotations
 from pydrake.systems.framework import BasicVector, LeafSystem
 
 from ..dynamics import declare_dynamics_workspace
-from ..fivebar import FiveBar
 
 
 class NominalDynamics(LeafSystem):
@@ -14,11 +13,13 @@ class NominalDynamics(LeafSystem):
     One block serves both controllers: the proposed one (eq 16) feeds it the sliding reference
     (v_ref = v_r, vdot_ref = vdot_r), the computed-torque one (eq 57) feeds it v_ref = v and
     vdot_ref = vdot_d + Kv Edot + Kp E. Ma^, Ca^, Ga^ come from the general active-joint dynamics
-    of the nominal FiveBar (the URDF with its COM distances scaled), through MultibodyPlant.
+    of the nominal model (the mechanism's URDF with its COM distances scaled,
+    :func:`drake_rbfn.model.load_model`), through MultibodyPlant; Ga^ is the gravity term
+    (zero for a planar mechanism moving in the horizontal plane).
 
     The nominal model's inertial parameters are a numeric parameter of this system
     (``inertial``, :func:`~drake_rbfn.mechanism.inertial_parameters` layout, default the
-    nominal FiveBar's), and each Context has its own plant context in a cache entry, so
+    nominal model's), and each Context has its own plant context in a cache entry, so
     contexts never share model state.
 
     .. pydrake_system::
@@ -40,7 +41,7 @@ class NominalDynamics(LeafSystem):
         tau (Na): N m, model torque.
     """
 
-    def __init__(self, nominal: FiveBar):
+    def __init__(self, nominal):
         super().__init__()
         self._dynamics = nominal.dynamics
         self.inertial_parameter_index, self._workspace = declare_dynamics_workspace(

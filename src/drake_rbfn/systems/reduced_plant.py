@@ -6,20 +6,20 @@ import numpy as np
 from pydrake.systems.framework import BasicVector, LeafSystem
 
 from ..dynamics import declare_dynamics_workspace
-from ..fivebar import FiveBar
 
 
 class ReducedPlant(LeafSystem):
-    """Continuous plant with state (q_a, v_a) and the exact reduced dynamics of the five-bar.
+    """Continuous plant with state (q_a, v_a) and the exact reduced dynamics of a mechanism.
 
     ``Ma(q) vdot_a = Psi^T (B u + Q_O) - Ca(q, v) v_a - Ga(q)`` from the open-chain
     MultibodyPlant (:class:`drake_rbfn.dynamics.ActiveJointDynamics`), with the passive joints
-    from the closed-form forward kinematics: the loop closure holds exactly by construction.
+    from the mechanism's forward kinematics (the five-bar's closed form; Newton on the loop
+    closures, to ~1e-14 m, for the others): the loop closure holds by construction.
     Its ports have the MultibodyPlant's names and layouts, so either plant can be wired into the
     same diagram; with it the whole diagram is continuous and fully error-controlled.
 
     The model's inertial parameters are a numeric parameter of this system (``inertial``,
-    :func:`~drake_rbfn.mechanism.inertial_parameters` layout, default the FiveBar's), and each
+    :func:`~drake_rbfn.mechanism.inertial_parameters` layout, default the model's), and each
     Context has its own plant context in a cache entry, so contexts never share model state.
 
     .. pydrake_system::
@@ -39,7 +39,7 @@ class ReducedPlant(LeafSystem):
             the continuous state [q_a; v_a] (rad; rad/s).
     """
 
-    def __init__(self, bar: FiveBar, *, initial_active_state=None):
+    def __init__(self, bar, *, initial_active_state=None):
         super().__init__()
         self._bar = bar
         self._dyn = bar.dynamics
@@ -47,7 +47,7 @@ class ReducedPlant(LeafSystem):
             self, bar.dynamics
         )
         n = bar.num_positions
-        na = len(bar.active_index)
+        na = len(bar.active_q_index)
         self._n, self._na = n, na
         x0 = np.zeros(2 * na) if initial_active_state is None else initial_active_state
         x0 = np.asarray(x0, dtype=float)

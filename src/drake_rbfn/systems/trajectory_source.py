@@ -8,12 +8,11 @@ import math
 import numpy as np
 from pydrake.systems.framework import BasicVector, LeafSystem
 
-from ..kinematics import FiveBarKinematics
 from ..trajectories import TaskSpacePath
 
 
 class TrajectorySource(LeafSystem):
-    """Desired joint position, velocity and acceleration of an end-effector path.
+    """Desired joint position, velocity and acceleration of a task-space path.
 
     .. pydrake_system::
 
@@ -28,7 +27,14 @@ class TrajectorySource(LeafSystem):
         q_d (Na): rad, active-joint angles, the exact inverse kinematics of ``p_d(t)``.
         v_d (Na): rad/s, ``J_E^-1 pdot_d``.
         vdot_d (Na): rad/s^2, ``J_E^-1 (pddot_d - Jdot_E v_d)``.
-        p_d (2): m, the end-effector point ``p_d(t)`` of the path.
+        p_d (n): the task coordinates ``p_d(t)`` of the path (m; phi in rad): n = 2 for the
+            five-bar (x, y), 3 for the 3-RRR (x, y, phi) and the Delta (x, y, z).
+
+    ``kinematics`` is the mechanism model's (``model.kinematics``): anything with
+    ``joint_motion(p, pdot, pddot) -> (q_a, v_a, vdot_a)``; the five-bar's closed form
+    (:class:`~drake_rbfn.kinematics.FiveBarKinematics`) also has ``joint_motion_batch``, the
+    numeric kinematics of other mechanisms (:class:`~drake_rbfn.model.PathKinematics`) solve
+    time by time, each from the previous solution.
 
     Every output is a function of time only (see :func:`drake_rbfn.trajectories.joint_reference`).
     Construction evaluates the path at t = 0, so a path that starts outside the workspace is
@@ -49,7 +55,7 @@ class TrajectorySource(LeafSystem):
 
     def __init__(
         self,
-        kinematics: FiveBarKinematics,
+        kinematics,
         path: TaskSpacePath,
         *,
         grid_period_s: float | None = None,
@@ -63,7 +69,11 @@ class TrajectorySource(LeafSystem):
             raise ValueError(
                 f"TrajectorySource grid_period_s = {grid_period_s!r}: expected a period > 0 s"
             )
-        use_grid = grid_period_s is not None and hasattr(path, "evaluate_many")
+        use_grid = (
+            grid_period_s is not None
+            and hasattr(path, "evaluate_many")
+            and hasattr(kinematics, "joint_motion_batch")
+        )
         self._grid_period = float(grid_period_s) if use_grid else None
         self._batches: dict[int, tuple[np.ndarray, np.ndarray]] = {}  # two newest: rows, ok
         # The four outputs are pure functions of time, so values computed for one time are
@@ -113,13 +123,16 @@ class TrajectorySource(LeafSystem):
         if not ok[i]:
             return None
         row = rows[i]
-        return row[0:2], row[2:4], row[4:6], row[6:8]
+        return tuple(row[part] for part in self._slices)
 
     def _tabulate(self, b: int) -> tuple[np.ndarray, np.ndarray]:
         """Batch ``b``: rows [q_d, v_d, vdot_d, p_d] at grid times b BATCH ... (b + 1) BATCH - 1."""
         k = np.arange(b * self.BATCH, (b + 1) * self.BATCH)
         P, Pd, Pdd = self._path.evaluate_many(k * self._grid_period)
         q, v, vdot, ok = self._kinematics.joint_motion_batch(P, Pd, Pdd)
+        na, nt = q.shape[1], P.shape[1]
+        self._slices = (slice(0, na), slice(na, 2 * na), slice(2 * na, 3 * na),
+                        slice(3 * na, 3 * na + nt))
         rows = np.concatenate([q, v, vdot, P], axis=1)
         rows.flags.writeable = False  # rows are shared by the outputs (SetFromVector copies)
         if len(self._batches) >= 2:  # time moves forward: keep the newest two batches
