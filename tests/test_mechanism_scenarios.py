@@ -240,3 +240,26 @@ def test_unreachable_path_is_a_one_line_error():
                                          r"-1\) m: delta: task point") as error:
         build_diagram(s)
     assert "\n" not in str(error.value)
+
+
+def test_diagram_ports_and_animation_sized_by_the_mechanism():
+    from drake_rbfn.visualization import desired_path_points, mechanism_points, record_animation
+
+    s = short("delta_helix_ctc", "sap")
+    handles = build_diagram(s)
+    source = handles.systems["trajectory"]
+    assert [source.GetOutputPort(n).size() for n in ("q_d", "v_d", "vdot_d", "p_d")] == [3] * 4
+    assert handles.systems["nominal_dynamics"].GetInputPort("q").size() == 3
+    path = desired_path_points(handles, samples=5)
+    assert path.shape == (5, 3) and np.allclose(path[0], [0.0, 0.1, -1.0], atol=1e-12)
+    points = mechanism_points(handles.true_model, handles.initial_state[0])
+    centre = points["platform"] + [0.04387862046, 0.0, 0.0]  # the task point in the frame
+    assert np.allclose(centre, s.initial_point_m, atol=1e-9)
+    s = short("three_rrr_circle_ctc", "reduced")
+    s.duration_s, s.metric_window_start_s = 0.2, 0.1
+    animation = record_animation(s)
+    assert animation.result.p.shape[1] == 3 and len(animation.html) > 10_000
+    view = animation.view  # the top-down window (aspect 4:3) holds every body of the start
+    for point in mechanism_points(load_model("three_rrr"), animation.result.q[0]).values():
+        assert abs(point[1] - view.centre_m[1]) < view.half_height_m
+        assert abs(point[0] - view.centre_m[0]) < view.half_height_m * 4 / 3

@@ -98,11 +98,16 @@ def _cmd_simulate(args) -> int:
     np.savez_compressed(args.out / f"{scenario.name}_timeseries.npz", **series)
     metrics = {**result.metrics, "simulator_stats": result.stats, "scenario": scenario.name}
     (args.out / f"{scenario.name}_metrics.json").write_text(json.dumps(metrics, indent=2) + "\n")
-    m = result.metrics
-    print(f"  RMS e over window: x {1e3 * m['ee_rms_error_m']['x']:.3f} mm, "
-          f"y {1e3 * m['ee_rms_error_m']['y']:.3f} mm; wall {m['wall_time_s']:.1f} s")
+    print(f"  {_error_line(result.metrics)}")
     print(f"wrote {args.out / (scenario.name + '_timeseries.npz')} and the metrics JSON")
     return 0
+
+
+def _error_line(m: dict) -> str:
+    """The RMS errors over the metric window, each task coordinate (mm; phi in mrad)."""
+    parts = [f"{c} {1e3 * value:.3f} mm" for c, value in m["ee_rms_error_m"].items()]
+    parts += [f"{c} {1e3 * value:.3f} mrad" for c, value in m.get("ee_rms_error_rad", {}).items()]
+    return f"RMS e over window: {', '.join(parts)}; wall {m['wall_time_s']:.1f} s"
 
 
 def _cmd_sweep(args) -> int:
@@ -211,9 +216,7 @@ def _cmd_animate(args) -> int:
     path, animation = animate(
         scenario, out, progress=lambda f: print(f"  {100 * f:3.0f} %", flush=True)
     )
-    m = animation.result.metrics
-    print(f"  RMS e over window: x {1e3 * m['ee_rms_error_m']['x']:.3f} mm, "
-          f"y {1e3 * m['ee_rms_error_m']['y']:.3f} mm; wall {m['wall_time_s']:.1f} s")
+    print(f"  {_error_line(animation.result.metrics)}")
     print(f"wrote {path} ({path.stat().st_size / 1e6:.1f} MB): a self-contained page, open it "
           "in a browser (no server or network needed); Open Controls > Animations to replay")
     return 0

@@ -38,11 +38,13 @@ from pathlib import Path
 
 import numpy as np
 from pydrake.geometry import Meshcat, MeshcatVisualizer, Rgba
+from pydrake.multibody.tree import BodyIndex
 from pydrake.systems.framework import DiagramBuilder
 
 from .diagram import DiagramHandles, build_diagram
 from .fivebar import FiveBar
 from .mechanism import make_open_chain_plant
+from .model import load_model
 from .scenario import Scenario
 from .simulate import SimulationResult, run
 
@@ -158,14 +160,19 @@ def port_table(system) -> str:
 
 
 # ------------------------------------------------------------------------ the mechanism
-def mechanism_points(model: FiveBar, q_O) -> dict[str, np.ndarray]:
+def mechanism_points(model, q_O) -> dict[str, np.ndarray]:
     """Joint points of the five-bar (m, world x-y) for a plant configuration ``q_O``.
 
     Keys: ``A1``, ``A2`` (base joints), ``B1``, ``B2`` (elbows), ``E`` (end-effector, through
     chain 1) and ``E2`` (through chain 2; equal to ``E`` while the loop is closed).
     Links: A1-B1 and B1-E (chain 1), A2-B2 and B2-E2 (chain 2).
+
+    Another mechanism (:class:`~drake_rbfn.model.MechanismModel`) gives the world origins
+    (m, x, y, z) of its bodies' frames, keyed by body name.
     """
     q_O = np.asarray(q_O, dtype=float)
+    if not isinstance(model, FiveBar):
+        return _body_origins(model, q_O)
     g = model.geometry
     i = model.position_index
     a1, a2 = q_O[i["a1"]], q_O[i["a2"]]
@@ -181,6 +188,19 @@ def mechanism_points(model: FiveBar, q_O) -> dict[str, np.ndarray]:
         "B2": B2,
         "E2": B2 + g.l22 * np.array([math.cos(t2), math.sin(t2)]),
     }
+
+
+def _body_origins(model, q_O) -> dict[str, np.ndarray]:
+    plant = model.plant
+    context = plant.CreateDefaultContext()
+    plant.SetPositions(context, q_O)
+    world = plant.world_body().index()
+    out = {}
+    for k in range(plant.num_bodies()):
+        body = plant.get_body(BodyIndex(k))
+        if body.index() != world:
+            out[body.name()] = plant.EvalBodyPoseInWorld(context, body).translation().copy()
+    return out
 
 
 # ----------------------------------------------------------------------------- the scene
@@ -231,7 +251,7 @@ def scenario_view(handles: DiagramHandles, *, samples: int = 200, **kwargs) -> T
     for t in np.linspace(0.0, s.duration_s, samples):
         p_d = handles.path.evaluate(float(t))[0]
         configurations.append(model.plant_positions_for_point(p_d))
-    points = [np.array(list(mechanism_points(model, q).values())) for q in configurations]
+    points = [np.array(list(mechanism_points(model, q).values()))[:, :2] for q in configurations]
     return frame_points(np.concatenate(points), **kwargs)
 
 
@@ -256,7 +276,11 @@ def setup_scene(meshcat: Meshcat, view: TopDownView, desired_path_xy=None) -> No
 
 
 def _xyz(points_xy, z: float) -> np.ndarray:
-    points = np.asarray(points_xy, dtype=float).reshape(-1, 2)
+    """3 x N points: (x, y) at height ``z``; points with a z column (N x 3) keep their own."""
+    points = np.asarray(points_xy, dtype=float)
+    if points.ndim == 2 and points.shape[1] == 3:
+        return points.T.copy()
+    points = points.reshape(-1, 2)
     return np.vstack([points.T, np.full(points.shape[0], z)])
 
 
@@ -282,7 +306,7 @@ def add_trace(
     z: float = LINE_HEIGHT_M + 1e-3,
     points_per_segment: int = 6,
 ) -> int:
-    """Add the end-effector trace ``p(t)`` (N x 2, m) to the Meshcat recording.
+    """Add the end-effector trace ``p(t)`` (N x 2, m; or N x 3 with z) to the recording.
 
     The trace is cut into one segment per recording frame; segment k (from frame k to k + 1)
     is hidden at frame 0 and shown from frame k + 1 on, so the trace grows behind the
@@ -316,8 +340,10 @@ def find_visualizer(diagram) -> MeshcatVisualizer:
 
 
 def desired_path_points(handles: DiagramHandles, samples: int = 600) -> np.ndarray:
+    """The desired path's translation coordinates (N x 2, or N x 3 with z), m."""
     ts = np.linspace(0.0, handles.scenario.duration_s, samples)
-    return np.array([handles.path.evaluate(float(t))[0] for t in ts])
+    translation = handles.true_model.translation_index
+    return np.array([handles.path.evaluate(float(t))[0][translation] for t in ts])
 
 
 # ----------------------------------------------------------------------------- recordings
@@ -336,7 +362,7 @@ class Animation:
     meshcat: Meshcat | None = None
 
 
-def _visual_plant(model: FiveBar, meshcat: Meshcat):
+def _visual_plant(model, meshcat: Meshcat):
     """A visual-only MultibodyPlant of the URDF (constraints removed) with a visualizer."""
     builder = DiagramBuilder()
     plant, scene_graph = make_open_chain_plant(model.urdf_text, builder=builder)
@@ -344,7 +370,7 @@ def _visual_plant(model: FiveBar, meshcat: Meshcat):
     return builder.Build(), plant, visualizer
 
 
-def replay_result(result: SimulationResult, meshcat: Meshcat, *, model: FiveBar | None = None,
+def replay_result(result: SimulationResult, meshcat: Meshcat, *, model=None,
                   fps: float = FRAMES_PER_SECOND) -> None:
     """Record a finished run on a visual-only plant, one frame per 1/fps s (any plant kind).
 
@@ -352,7 +378,7 @@ def replay_result(result: SimulationResult, meshcat: Meshcat, *, model: FiveBar 
     frame times and published through a MeshcatVisualizer while Meshcat records. Leaves the
     recording open (call PublishRecording after adding to it).
     """
-    model = model or FiveBar.paper(com_scale=result.scenario.plant.com_scale)
+    model = model or load_model(result.scenario.mechanism, result.scenario.plant.com_scale)
     diagram, plant, visualizer = _visual_plant(model, meshcat)
     context = diagram.CreateDefaultContext()
     plant_context = plant.GetMyMutableContextFromRoot(context)
@@ -400,7 +426,7 @@ def record_animation(
         setup_scene(meshcat, view, desired_path_points(handles))
         result = run(handles, progress=progress)
         replay_result(result, meshcat, model=handles.true_model)
-    add_trace(meshcat, result.t, result.p)
+    add_trace(meshcat, result.t, result.p[:, handles.true_model.translation_index])
     meshcat.PublishRecording()
     return Animation(result=result, view=view, html=meshcat.StaticHtml(), meshcat=meshcat)
 
@@ -414,7 +440,7 @@ def animate_result(result: SimulationResult, *, meshcat: Meshcat | None = None) 
     view = scenario_view(handles)
     setup_scene(meshcat, view, desired_path_points(handles))
     replay_result(result, meshcat, model=handles.true_model)
-    add_trace(meshcat, result.t, result.p)
+    add_trace(meshcat, result.t, result.p[:, handles.true_model.translation_index])
     meshcat.PublishRecording()
     return Animation(result=result, view=view, html=meshcat.StaticHtml(), meshcat=meshcat)
 
