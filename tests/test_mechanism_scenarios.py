@@ -263,3 +263,27 @@ def test_diagram_ports_and_animation_sized_by_the_mechanism():
     for point in mechanism_points(load_model("three_rrr"), animation.result.q[0]).values():
         assert abs(point[1] - view.centre_m[1]) < view.half_height_m
         assert abs(point[0] - view.centre_m[0]) < view.half_height_m * 4 / 3
+
+
+def test_a_sweep_over_both_new_mechanisms(tmp_path):
+    import csv
+
+    from drake_rbfn.cli import main
+
+    spec = tmp_path / "spec.yaml"
+    spec.write_text(
+        "bases: [three_rrr_circle_ctc, delta_helix_ctc]\n"
+        "grid:\n  - path: plant.disturbance.magnitude_Nm\n    values: [0.0]\n"
+        "fixed:\n  - path: duration_s\n    value: 0.3\n"
+        "  - path: metric_window_start_s\n    value: 0.1\n"
+    )
+    assert main(["sweep", str(spec), "--out", str(tmp_path / "out"), "--workers", "1",
+                 "--no-plot"]) == 0
+    with open(tmp_path / "out" / "results.csv") as f:
+        rows = {row["base"]: row for row in csv.DictReader(f)}
+    assert {row["status"] for row in rows.values()} == {"ok"}
+    delta, rrr = rows["delta_helix_ctc"], rows["three_rrr_circle_ctc"]
+    assert delta["ee_rms_error_m.z"] and not delta["ee_rms_error_rad.phi"]
+    assert rrr["ee_rms_error_rad.phi"] and not rrr["ee_rms_error_m.z"]
+    rms = [float(delta[f"ee_rms_error_m.{c}"]) for c in "xyz"]
+    assert float(delta["ee_rms_error_norm_m"]) == pytest.approx(math.hypot(*rms), rel=1e-12)

@@ -37,23 +37,39 @@ def _flatten(metrics: dict) -> dict:
             flat[key] = value
     rms = metrics.get("ee_rms_error_m")
     if isinstance(rms, dict) and {"x", "y"} <= set(rms):
-        flat[DERIVED_METRIC] = math.hypot(rms["x"], rms["y"])
+        flat[DERIVED_METRIC] = math.hypot(*rms.values())  # over translation (x, y[, z]) only
     return flat
 
 
-def metric_columns() -> list[str]:
+def metric_columns(coordinates: tuple[str, ...] = ("x", "y")) -> list[str]:
     """The metric columns: :func:`~drake_rbfn.metrics.tracking_metrics` flattened (``a.x``,
-    lists as JSON), the run-level metrics of ``simulate`` and ``ee_rms_error_norm_m``."""
+    lists as JSON), the run-level metrics of ``simulate`` and ``ee_rms_error_norm_m``, for
+    the task ``coordinates`` (the five-bar's x, y by default)."""
     t = np.array([0.0, 1.0])
-    z = np.zeros((2, 2))
-    template = tracking_metrics(t, z, z, z, z, z, window_start_s=0.0)
+    z = np.zeros((2, len(coordinates)))
+    template = tracking_metrics(t, z, z, z, z, z, window_start_s=0.0, coordinates=coordinates)
     template.update(max_loop_closure_error_m=0.0, wall_time_s=0.0)
     return list(_flatten(template))
 
 
+def _task_coordinates(spec: SweepSpec) -> tuple[str, ...]:
+    """The task coordinates of the spec's bases, in the order x, y, z, phi (x, y if none)."""
+    from ..model import mechanism_sizes
+    from ..scenario import load_scenario
+
+    found = {"x", "y"}
+    for base in spec.bases:
+        try:
+            found.update(mechanism_sizes(load_scenario(base).mechanism)[1])
+        except ValueError:  # reported with its context when the bases are loaded
+            pass
+    return tuple(c for c in ("x", "y", "z", "phi") if c in found)
+
+
 def columns_for(spec: SweepSpec) -> list[str]:
-    """The results table's columns for ``spec``."""
-    return [*RUN_COLUMNS, *varied_paths(spec), *metric_columns(), *TAIL_COLUMNS]
+    """The results table's columns for ``spec`` (metrics for its bases' task coordinates)."""
+    return [*RUN_COLUMNS, *varied_paths(spec), *metric_columns(_task_coordinates(spec)),
+            *TAIL_COLUMNS]
 
 
 def _cell(value) -> str:
