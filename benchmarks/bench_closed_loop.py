@@ -1,6 +1,7 @@
 """Benchmark: the closed loop against the plant's own cost, block by block.
 
 Run:  python benchmarks/bench_closed_loop.py [--case circle_full] [--duration 10] [--repeat 3]
+      python benchmarks/bench_closed_loop.py --mechanisms [--duration 2] [--repeat 1]
 
 Reports, on this machine, in one run:
 * the wall time of the case on the SAP plant (1 ms) and on the reduced plant;
@@ -18,6 +19,10 @@ Reports, on this machine, in one run:
   evaluation (us; time inside the callback minus the time of other timed callbacks it
   triggers through its input ports), so the hot spots are visible.
 
+With ``--mechanisms``: only the wall time per simulated second of each mechanism's ready
+scenarios (:data:`MECHANISM_CASES`: the five-bar's circle, the 3-RRR's circle, the Delta's
+helix; CTC and the fully tuned RBFN) on both plants.
+
 The per-block timing wraps the callbacks (class attributes patched before the diagram is
 built), which adds ~1 us per call; the wall times above are measured without it.
 """
@@ -33,6 +38,38 @@ import numpy as np
 from drake_rbfn.demo import run_pd_demo
 from drake_rbfn.scenario import load_scenario
 from drake_rbfn.simulate import simulate
+
+MECHANISM_CASES = (
+    "circle_ctc", "circle_full",
+    "three_rrr_circle_ctc", "three_rrr_circle_full",
+    "delta_helix_ctc", "delta_helix_full",
+)
+
+
+def _per_mechanism(duration: float, repeat: int) -> None:
+    """Wall time per simulated second of each ready scenario, on both plants (best of
+    ``repeat``), with its RMS error over the window (translation, mm)."""
+    print(f"\nwall time per simulated second ({duration} s runs, metrics over the last half; "
+          f"best of {repeat})")
+    print(f"  {'case':24s} {'mechanism':10s} {'SAP s/s':>8s} {'reduced s/s':>12s} "
+          f"{'SAP rms mm':>11s} {'red. rms mm':>12s} {'SAP gap m':>10s}")
+    for case in MECHANISM_CASES:
+        row = {}
+        for plant in ("sap", "reduced"):
+            best = None
+            for _ in range(max(1, repeat)):
+                s = load_scenario(case)
+                s.plant.kind = plant
+                s.duration_s = duration
+                s.metric_window_start_s = duration / 2
+                r = simulate(s)
+                if best is None or r.metrics["wall_time_s"] < best.metrics["wall_time_s"]:
+                    best = r
+            rms = np.linalg.norm(list(best.metrics["ee_rms_error_m"].values()))
+            row[plant] = (best.metrics["wall_time_s"] / duration, 1e3 * rms,
+                          best.metrics["max_loop_closure_error_m"])
+        print(f"  {case:24s} {s.mechanism:10s} {row['sap'][0]:8.2f} {row['reduced'][0]:12.2f} "
+              f"{row['sap'][1]:11.4f} {row['reduced'][1]:12.4f} {row['sap'][2]:10.2e}")
 
 
 def _wall(case: str, plant: str, duration: float) -> tuple[float, dict]:
@@ -216,9 +253,14 @@ def main() -> None:
     parser.add_argument("--repeat", type=int, default=3,
                         help="rounds of floor / closed loop / hollow loop, interleaved (min kept)")
     parser.add_argument("--no-reduced", action="store_true", help="skip the reduced plant")
+    parser.add_argument("--mechanisms", action="store_true",
+                        help="only the wall time per simulated second of each mechanism's cases")
     args = parser.parse_args()
     print(f"machine: {platform.machine()}, {os.cpu_count()} cores; python "
           f"{platform.python_version()}")
+    if args.mechanisms:
+        _per_mechanism(args.duration, args.repeat)
+        return
     d = args.duration
     runs = defaultdict(list)
     stats = None
