@@ -37,9 +37,10 @@ def outputs(nb, key: str) -> list:
     return found
 
 
-def test_the_three_notebooks_are_there():
+def test_the_four_notebooks_are_there():
     assert [p.name for p in NOTEBOOKS] == [
         "01_reproduce_paper.ipynb", "02_blocks.ipynb", "03_animation.ipynb",
+        "04_mechanisms.ipynb",
     ]
 
 
@@ -95,3 +96,15 @@ def test_runs_top_to_bottom(path, tmp_path, monkeypatch):
         assert len(pages) == 2 and all("<iframe srcdoc=" in p for p in pages)
         html = tmp_path / "notebook_03" / "circle_full.html"
         assert html.stat().st_size > 1e6
+    elif path.stem == "04_mechanisms":
+        tables = "".join(outputs(nb, "text/markdown"))
+        for name in ("fivebar", "three_rrr", "delta", "three_rrr_circle_full",
+                     "delta_helix_ctc", "circle_full"):
+            assert f"| {name} |" in tables
+        assert "`MechanismModel`" in tables and "`FiveBar`" in tables
+        if shutil.which("dot"):
+            assert len(outputs(nb, "image/svg+xml")) == 3
+        assert len(outputs(nb, "image/png")) == 2  # errors side by side; a frame of each
+        pages = outputs(nb, "text/html")
+        assert len(pages) == 1 and pages[0].count("<iframe srcdoc=") == 3
+        assert "model: MechanismModel" in text  # the five-bar added again as data

@@ -38,7 +38,7 @@ from pathlib import Path
 
 import numpy as np
 from pydrake.geometry import Meshcat, MeshcatVisualizer, Rgba
-from pydrake.multibody.tree import BodyIndex
+from pydrake.multibody.tree import BodyIndex, JointIndex
 from pydrake.systems.framework import DiagramBuilder
 
 from .diagram import DiagramHandles, build_diagram
@@ -188,6 +188,38 @@ def mechanism_points(model, q_O) -> dict[str, np.ndarray]:
         "B2": B2,
         "E2": B2 + g.l22 * np.array([math.cos(t2), math.sin(t2)]),
     }
+
+
+def link_segments(model, q_O) -> list[tuple[np.ndarray, np.ndarray]]:
+    """The mechanism's links as world segments (m) at ``q_O``, for a 2-D drawing.
+
+    Five-bar: A1-B1, B1-E, A2-B2, B2-E2. Another mechanism: each joint's parent body origin
+    to its child body origin (a link drawn from its proximal joint to the next), and each
+    loop closure's body origins to the closed point.
+    """
+    q_O = np.asarray(q_O, dtype=float)
+    if isinstance(model, FiveBar):
+        p = mechanism_points(model, q_O)
+        return [(p[a], p[b]) for a, b in (("A1", "B1"), ("B1", "E"), ("A2", "B2"), ("B2", "E2"))]
+    plant = model.plant
+    context = plant.CreateDefaultContext()
+    plant.SetPositions(context, q_O)
+    world = plant.world_body()
+
+    def origin(body):
+        return plant.EvalBodyPoseInWorld(context, body).translation().copy()
+
+    segments = []
+    for k in range(plant.num_joints()):
+        joint = plant.get_joint(JointIndex(k))
+        if joint.parent_body().index() != world.index():
+            segments.append((origin(joint.parent_body()), origin(joint.child_body())))
+    for c in model.loop_closures:
+        for body, point in ((c.body_A, c.p_AP), (c.body_B, c.p_BQ)):
+            b = plant.GetBodyByName(body)
+            X = plant.EvalBodyPoseInWorld(context, b)
+            segments.append((X.translation().copy(), X.multiply(np.array(point))))
+    return segments
 
 
 def _body_origins(model, q_O) -> dict[str, np.ndarray]:
@@ -495,6 +527,7 @@ __all__ = [
     "draw_path",
     "embed_html",
     "frame_points",
+    "link_segments",
     "mechanism_points",
     "port_table",
     "record_animation",
