@@ -32,7 +32,7 @@ from drake_rbfn.model import MechanismModel, load_model, mechanism_sizes
 from drake_rbfn.scenario import load_scenario, scenario_from_yaml, validate_scenario
 from drake_rbfn.simulate import simulate
 from drake_rbfn.systems.trajectory_source import TrajectorySource
-from drake_rbfn.trajectories import HelixPath, SplinePath
+from drake_rbfn.trajectories import CirclePath, HelixPath, SplinePath
 
 DURATION_S = 1.0
 WINDOW_S = 0.5
@@ -163,6 +163,24 @@ def test_helix_and_spline_derivatives():
             assert np.allclose((pdp - pdm) / (2 * h), pdd, atol=1e-6)
     with pytest.raises(ValueError, match=r"SplinePath.times_s = \[0.0, 0.5, 0.5\]"):
         SplinePath(points[:3], [0.0, 0.5, 0.5])
+    # a circle about an axis: (0, 0, 1) is the default x-y circle; a vertical one by differences
+    flat = CirclePath(center=(0.0, 0.0, -1.0), radius_m=0.1, angular_rate_rad_s=2.0)
+    about_z = CirclePath(center=(0.0, 0.0, -1.0), radius_m=0.1, angular_rate_rad_s=2.0,
+                         axis=(0.0, 0.0, 2.0))
+    vertical = HelixPath(center=(0.0, 0.0, -1.0), radius_m=0.1, angular_rate_rad_s=2.0,
+                         axis=(0.0, 1.0, 0.0), pitch=0.02)
+    for t in (0.0, 0.4, 1.3):
+        for a, b in zip(flat.evaluate(t), about_z.evaluate(t), strict=True):
+            assert np.allclose(a, b, atol=1e-15, rtol=0)
+        p, pd, pdd = vertical.evaluate(t)
+        assert abs(np.linalg.norm(p - [0.0, p[1], -1.0]) - 0.1) < 1e-15  # on the x-z circle
+        assert p[1] == pytest.approx(0.02 * 2.0 * t / (2 * math.pi), abs=1e-15)  # along y
+        pm, pdm, _ = vertical.evaluate(t - h)
+        pp, pdp, _ = vertical.evaluate(t + h)
+        assert np.allclose((pp - pm) / (2 * h), pd, atol=1e-8)
+        assert np.allclose((pdp - pdm) / (2 * h), pdd, atol=1e-6)
+    with pytest.raises(ValueError, match=r"CirclePath.axis = \(0, 0, 0\)"):
+        CirclePath(center=(0.0, 0.0, -1.0), radius_m=0.1, angular_rate_rad_s=1.0, axis=(0, 0, 0))
 
 
 def test_a_spline_scenario_builds_on_the_delta():
@@ -173,6 +191,24 @@ def test_a_spline_scenario_builds_on_the_delta():
     s.duration_s = 2.5
     handles = build_diagram(s)
     assert np.allclose(handles.path.evaluate(1.0)[0], [0.1, 0.0, -1.05], atol=1e-12)
+
+
+def test_a_vertical_circle_on_the_delta_and_axis_errors():
+    s = load_scenario("delta_helix_ctc")
+    s.trajectory.kind = "circle"
+    s.trajectory.axis = [0.0, 1.0, 0.0]  # in the x-z plane
+    s.trajectory.center_m = [0.0, 0.0, -1.05]
+    s.trajectory.radius_m = 0.05
+    s.initial_point_m = [0.0, 0.0, -1.0]
+    s.duration_s = 2.0
+    handles = build_diagram(s)
+    p = np.array([handles.path.evaluate(t)[0] for t in np.linspace(0, 2, 9)])
+    assert np.allclose(p[:, 1], 0.0, atol=1e-15)
+    assert np.allclose(np.hypot(p[:, 0], p[:, 2] + 1.05), 0.05, atol=1e-15)
+    s = load_scenario("three_rrr_circle_ctc")
+    s.trajectory.axis = [0.0, 0.0, 1.0]
+    with pytest.raises(ValueError, match=r"trajectory.axis = \[0.0, 0.0, 1.0\]: needs a task"):
+        validate_scenario(s)
 
 
 def test_orientation_error_is_wrapped_and_kept_apart():

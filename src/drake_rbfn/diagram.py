@@ -64,6 +64,7 @@ def make_path(scenario: Scenario):
         return LinearPath(start=t.start_m, end=t.end_m, duration_s=t.travel_time_s / f)
     if t.kind == "spline":
         return SplinePath(t.waypoints_m, [time / f for time in t.waypoint_times_s])
+    axis = {"axis": tuple(t.axis)} if len(t.axis) > 0 else {}
     if t.kind == "helix":
         return HelixPath(
             center=t.center_m,
@@ -71,12 +72,14 @@ def make_path(scenario: Scenario):
             angular_rate_rad_s=t.angular_rate_rad_s * f,
             phase_rad=t.phase_rad,
             pitch=t.pitch_m,
+            **axis,
         )
     return CirclePath(
         center=t.center_m,
         radius_m=t.radius_m,
         angular_rate_rad_s=t.angular_rate_rad_s * f,
         phase_rad=t.phase_rad,
+        **axis,
     )
 
 

@@ -58,6 +58,9 @@ class TrajectoryConfig:
     radius_m: float = 0.05  # m
     angular_rate_rad_s: float = math.pi  # rad/s
     phase_rad: float = math.pi / 2  # rad, angle of p_d(0) about the centre
+    # circle and helix on an (x, y, z) task: the normal of the circle's plane (and the helix's
+    # axis); empty: the x-y plane, the third coordinate held (circle) or moving (helix)
+    axis: list[float] = field(default_factory=list)
     # helix: the circle, its third coordinate moving by pitch per lap (m/lap; phi: rad/lap)
     pitch_m: float = 0.0
     # spline: C2 cubic spline through the waypoints (one point each) reached at the times,
@@ -249,6 +252,15 @@ def validate_scenario(s: Scenario) -> None:
             f"trajectory.kind = 'helix' needs 3 task coordinates; mechanism {s.mechanism!r} "
             f"has {nt} ({', '.join(coordinates)})"
         )
+    if len(t.axis) > 0:
+        if tuple(coordinates) != ("x", "y", "z"):
+            raise ValueError(
+                f"trajectory.axis = {t.axis!r}: needs a task in (x, y, z); mechanism "
+                f"{s.mechanism!r} has ({', '.join(coordinates)})"
+            )
+        _sized(t.axis, 3, "trajectory.axis")
+        if not np.any(np.asarray(t.axis, dtype=float) != 0):
+            raise ValueError(f"trajectory.axis = {t.axis!r}: expected a nonzero direction")
     if not np.isfinite(t.pitch_m):
         raise ValueError(f"trajectory.pitch_m = {t.pitch_m!r}: not finite")
     if t.kind == "spline":

@@ -127,71 +127,100 @@ class CirclePath:
     coordinates (x, y); a third coordinate (the 3-RRR's phi, the Delta's z) is held at the
     centre's.
 
+    With ``axis`` (three translation coordinates x, y, z only) the circle lies in the plane
+    through ``c`` normal to it: ``p = c + R (cos u e1 + sin u e2)``, ``u = phase + w t``, with
+    ``e1`` world x projected on the plane (world y if the axis is along x) and
+    ``e2 = axis x e1``; the axis (0, 0, 1) is the default circle in x-y.
+
     The default phase pi/2 starts at the top of the circle (the paper's convention); a positive
-    ``angular_rate_rad_s`` runs counter-clockwise.
+    ``angular_rate_rad_s`` runs counter-clockwise (about the axis).
     """
 
     center: tuple[float, ...]  # m (phi: rad), circle centre c (2 or 3 task coordinates)
     radius_m: float  # m, R > 0
     angular_rate_rad_s: float  # rad/s, w (any sign; 0 holds the start point)
     phase_rad: float = math.pi / 2  # rad, polar angle of p(0) about c
+    axis: tuple[float, float, float] | None = None  # the plane's normal (x, y, z tasks only)
 
     def __post_init__(self):
-        object.__setattr__(self, "center", _finite_point("CirclePath", "center", self.center))
+        name = type(self).__name__
+        object.__setattr__(self, "center", _finite_point(name, "center", self.center))
         object.__setattr__(
-            self, "radius_m", _finite("CirclePath", "radius_m", self.radius_m, positive=True)
+            self, "radius_m", _finite(name, "radius_m", self.radius_m, positive=True)
         )
         object.__setattr__(
             self,
             "angular_rate_rad_s",
-            _finite("CirclePath", "angular_rate_rad_s", self.angular_rate_rad_s),
+            _finite(name, "angular_rate_rad_s", self.angular_rate_rad_s),
         )
-        object.__setattr__(self, "phase_rad", _finite("CirclePath", "phase_rad", self.phase_rad))
+        object.__setattr__(self, "phase_rad", _finite(name, "phase_rad", self.phase_rad))
+        if self.axis is not None:
+            n = np.asarray(self.axis, dtype=float)
+            if n.shape != (3,) or not np.all(np.isfinite(n)) or np.linalg.norm(n) == 0:
+                raise ValueError(
+                    f"{name}.axis = {self.axis!r}: expected three finite numbers, not all 0"
+                )
+            if len(self.center) != 3:
+                raise ValueError(
+                    f"{name}.axis needs a centre of 3 coordinates (x, y, z), got "
+                    f"{list(self.center)}"
+                )
+            n = n / np.linalg.norm(n)
+            e1 = np.array([1.0, 0.0, 0.0]) - n[0] * n
+            if np.linalg.norm(e1) < 1e-6:
+                e1 = np.array([0.0, 1.0, 0.0]) - n[1] * n
+            e1 /= np.linalg.norm(e1)
+            object.__setattr__(self, "axis", tuple(float(x) for x in n))
+            object.__setattr__(self, "_basis", (e1, np.cross(n, e1), n))
 
-    def _axial(self, t):
-        """(value, rate, acceleration) of the coordinates after x, y: held at the centre."""
-        c = np.array(self.center[2:])
-        return c, np.zeros_like(c), np.zeros_like(c)
+    def _rise(self, t):
+        """(s, sdot, sddot): the motion along the axis (or of the third coordinate): none."""
+        return 0.0, 0.0, 0.0
 
     def evaluate(self, t: float) -> PathSample:
         """(p, pdot, pddot) at time ``t`` (s)."""
         R, w = self.radius_m, self.angular_rate_rad_s
         t = _time(t)
         phi = self.phase_rad + w * t
+        if self.axis is not None:
+            e1, e2, n = self._basis
+            c, s_ = math.cos(phi), math.sin(phi)
+            radial, tangent = c * e1 + s_ * e2, -s_ * e1 + c * e2
+            a, ad, add = self._rise(t)
+            return (np.array(self.center) + R * radial + a * n, (R * w) * tangent + ad * n,
+                    (-R * w * w) * radial + add * n)
         radial = np.array([math.cos(phi), math.sin(phi)])
         tangent = np.array([-radial[1], radial[0]])
         p = np.array(self.center[:2]) + R * radial
         pd, pdd = (R * w) * tangent, (-R * w * w) * radial
         if len(self.center) == 2:
             return p, pd, pdd
-        z, zd, zdd = self._axial(t)
-        return np.r_[p, z], np.r_[pd, zd], np.r_[pdd, zdd]
+        a, ad, add = self._rise(t)
+        return np.r_[p, self.center[2] + a], np.r_[pd, ad], np.r_[pdd, add]
 
     def evaluate_many(self, t) -> PathSample:
         """:meth:`evaluate` at each time of ``t`` (N,): arrays (N, n), the same formulas."""
-        R, w = self.radius_m, self.angular_rate_rad_s
         t = _times(t)
+        if self.axis is not None or len(self.center) == 3:
+            samples = [self.evaluate(float(tk)) for tk in t]
+            return tuple(np.array([sample[k] for sample in samples]) for k in range(3))
+        R, w = self.radius_m, self.angular_rate_rad_s
         phi = self.phase_rad + w * t
         radial = np.stack([np.cos(phi), np.sin(phi)], axis=1)
         tangent = np.stack([-radial[:, 1], radial[:, 0]], axis=1)
-        p = np.array(self.center[:2]) + R * radial
-        pd, pdd = (R * w) * tangent, (-R * w * w) * radial
-        if len(self.center) == 2:
-            return p, pd, pdd
-        z, zd, zdd = (np.array([self._axial(tk)[k] for tk in t]) for k in range(3))
-        return np.c_[p, z], np.c_[pd, zd], np.c_[pdd, zdd]
+        return np.array(self.center) + R * radial, (R * w) * tangent, (-R * w * w) * radial
 
 
 @dataclass(frozen=True)
 class HelixPath(CirclePath):
-    """Helix: the circle of :class:`CirclePath` in (x, y), the third coordinate moving at a
-    constant rate, ``pitch`` per lap: ``p_3(t) = c_3 + pitch (w t) / (2 pi)``.
+    """Helix: the circle of :class:`CirclePath`, moving along its axis (default: the third
+    coordinate) at a constant rate, ``pitch`` per lap: ``s(t) = pitch (w t) / (2 pi)``.
 
     For the Delta a helix along z (pitch in m per lap); on the 3-RRR the platform turns
     (pitch in rad per lap).
     """
 
-    pitch: float = 0.0  # m per lap (2 pi rad of the circle) of the third coordinate (phi: rad)
+    pitch: float = 0.0  # m per lap (2 pi rad of the circle) along the axis (phi: rad)
 
     def __post_init__(self):
         super().__post_init__()
@@ -201,9 +230,9 @@ class HelixPath(CirclePath):
             )
         object.__setattr__(self, "pitch", _finite("HelixPath", "pitch", self.pitch))
 
-    def _axial(self, t):
+    def _rise(self, t):
         rate = self.pitch * self.angular_rate_rad_s / (2.0 * math.pi)
-        return np.array([self.center[2] + rate * t]), np.array([rate]), np.zeros(1)
+        return rate * t, rate, 0.0
 
 
 class SplinePath:
