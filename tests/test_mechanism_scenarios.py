@@ -323,3 +323,28 @@ def test_a_sweep_over_both_new_mechanisms(tmp_path):
     assert rrr["ee_rms_error_rad.phi"] and not rrr["ee_rms_error_m.z"]
     rms = [float(delta[f"ee_rms_error_m.{c}"]) for c in "xyz"]
     assert float(delta["ee_rms_error_norm_m"]) == pytest.approx(math.hypot(*rms), rel=1e-12)
+
+
+def test_a_mechanism_path_is_relative_to_the_scenario_file(tmp_path):
+    import shutil
+
+    from drake_rbfn.description import models_dir
+
+    (tmp_path / "robots").mkdir()
+    for suffix in (".urdf", ".yaml"):
+        shutil.copy(models_dir() / f"three_rrr{suffix}", tmp_path / "robots" / f"mine{suffix}")
+    source = scenario_file("three_rrr_circle_ctc").read_text().replace(
+        "mechanism: three_rrr", "mechanism: robots/mine.yaml")
+    (tmp_path / "case.yaml").write_text(source)
+    s = load_scenario(tmp_path / "case.yaml")
+    assert s.mechanism == str((tmp_path / "robots" / "mine.yaml").resolve())
+    model = load_model(s.mechanism)
+    assert isinstance(model, MechanismModel) and model.name == "mine"
+    handles = build_diagram(s)  # the model's name follows the description's file
+    assert handles.true_model.name == "mine"
+
+
+def scenario_file(name):
+    from drake_rbfn.scenario import scenario_dir
+
+    return scenario_dir() / f"{name}.yaml"

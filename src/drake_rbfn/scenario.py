@@ -105,6 +105,7 @@ class Scenario:
 
     name: str = ""  # defaults to the file's stem
     # models/NAME.yaml (fivebar, three_rrr, delta) or a mechanism description's path
+    # (relative to the scenario file)
     mechanism: str = "fivebar"
     trajectory: TrajectoryConfig = field(default_factory=TrajectoryConfig)
     # task coordinates (m; phi rad) of the start, at rest
@@ -135,6 +136,10 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
     scenario, path = load_named_yaml(Scenario, name_or_path, scenario_dir(), "scenario")
     if not scenario.name:
         scenario.name = path.stem
+    mechanism = Path(scenario.mechanism)
+    if mechanism.suffix and not mechanism.is_absolute() and (path.parent / mechanism).exists():
+        # a description path is relative to the scenario file
+        scenario.mechanism = str((path.parent / mechanism).resolve())
     validate_scenario(scenario)
     return scenario
 
