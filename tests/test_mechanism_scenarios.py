@@ -348,3 +348,23 @@ def scenario_file(name):
     from drake_rbfn.scenario import scenario_dir
 
     return scenario_dir() / f"{name}.yaml"
+
+
+def test_spline_waypoints_from_a_csv_file(tmp_path):
+    (tmp_path / "pick.csv").write_text(
+        "t_s, x, y, z\n0.0, 0.0, 0.1, -1.0\n0.8, 0.1, 0.0, -1.05\n1.6, 0.0, -0.1, -1.1\n")
+    source = scenario_file("delta_helix_ctc").read_text().replace(
+        "kind: helix", "kind: spline\n  waypoints_csv: pick.csv")
+    (tmp_path / "case.yaml").write_text(source)
+    s = load_scenario(tmp_path / "case.yaml")
+    s.duration_s = 2.0
+    path = build_diagram(s).path
+    assert np.allclose(path.evaluate(0.8)[0], [0.1, 0.0, -1.05], atol=1e-12)
+    assert np.allclose(path.evaluate(1.6)[1], 0.0, atol=1e-12)  # rest at the last waypoint
+    (tmp_path / "pick.csv").write_text("t_s, x, y\n0.0, 0.0, 0.1\n1.0, 0.1, 0.0\n")
+    with pytest.raises(ValueError, match=r"waypoints_csv '.*pick.csv'\[0\] = \[0.0, 0.1\]: "
+                                         r"expected three finite numbers \(x, y, z\)"):
+        validate_scenario(s)
+    s.trajectory.waypoints_m = [[0.0, 0.1, -1.0], [0.1, 0.0, -1.0]]
+    with pytest.raises(ValueError, match="are both given: expected one of them"):
+        validate_scenario(s)

@@ -27,7 +27,7 @@ from pydrake.systems.primitives import Adder, Demultiplexer, LogVectorOutput, Ma
 
 from .model import load_model
 from .plants import PlantHandles, add_plant, initial_state
-from .scenario import Scenario, validate_scenario
+from .scenario import Scenario, spline_waypoints, validate_scenario
 from .systems.computed_torque_reference import ComputedTorqueReference
 from .systems.joint_friction import check_explicit_step
 from .systems.nominal_dynamics import NominalDynamics
@@ -63,7 +63,8 @@ def make_path(scenario: Scenario):
     if t.kind == "linear":
         return LinearPath(start=t.start_m, end=t.end_m, duration_s=t.travel_time_s / f)
     if t.kind == "spline":
-        return SplinePath(t.waypoints_m, [time / f for time in t.waypoint_times_s])
+        points, times = spline_waypoints(t)
+        return SplinePath(points, [time / f for time in times])
     axis = {"axis": tuple(t.axis)} if len(t.axis) > 0 else {}
     if t.kind == "helix":
         return HelixPath(

@@ -67,6 +67,9 @@ class TrajectoryConfig:
     # rest to rest, held before the first and after the last (trajectories.SplinePath)
     waypoints_m: list[list[float]] = field(default_factory=list)
     waypoint_times_s: list[float] = field(default_factory=list)  # s, strictly increasing
+    # or a CSV file of them (relative to the scenario file): a header line, then one row a
+    # waypoint, "t_s, x, y[, z | phi]" (time, then one value per task coordinate)
+    waypoints_csv: str = ""
     # path speed f > 0: the same path run f times as fast, p_f(t) = p_1(f t) (the circle's
     # angular rate x f, the line's travel time / f). duration_s, the simulated time, is not
     # changed: to run the same motion time-scaled, set duration_s / f with it (the robustness
@@ -138,8 +141,12 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
         scenario.name = path.stem
     mechanism = Path(scenario.mechanism)
     if mechanism.suffix and not mechanism.is_absolute() and (path.parent / mechanism).exists():
-        # a description path is relative to the scenario file
+        # a description path is relative to the scenario file, and so is a waypoint file
         scenario.mechanism = str((path.parent / mechanism).resolve())
+    csv = Path(scenario.trajectory.waypoints_csv)
+    if scenario.trajectory.waypoints_csv and not csv.is_absolute() and (
+            path.parent / csv).exists():
+        scenario.trajectory.waypoints_csv = str((path.parent / csv).resolve())
     validate_scenario(scenario)
     return scenario
 
@@ -222,6 +229,29 @@ def _sized(value, n: int, where: str, what: str = "") -> None:
         )
 
 
+def spline_waypoints(t: TrajectoryConfig) -> tuple[list[list[float]], list[float]]:
+    """``(waypoints, times)`` of a spline path: ``waypoints_m`` and ``waypoint_times_s``, or
+    the rows of ``waypoints_csv`` (one-line ``ValueError`` for a missing or malformed file)."""
+    if not t.waypoints_csv:
+        return [list(p) for p in t.waypoints_m], list(t.waypoint_times_s)
+    if len(t.waypoints_m) > 0 or len(t.waypoint_times_s) > 0:
+        raise ValueError(
+            f"trajectory.waypoints_csv = {t.waypoints_csv!r} and waypoints_m / waypoint_times_s "
+            "are both given: expected one of them"
+        )
+    path = Path(t.waypoints_csv)
+    if not path.exists():
+        raise ValueError(f"trajectory.waypoints_csv = {t.waypoints_csv!r}: no such file")
+    try:
+        rows = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
+    except ValueError as error:
+        raise ValueError(
+            f"trajectory.waypoints_csv = {t.waypoints_csv!r}: {' '.join(str(error).split())} "
+            "(expected a header line, then rows 't_s, x, y[, z | phi]')"
+        ) from None
+    return rows[:, 1:].tolist(), rows[:, 0].tolist()
+
+
 def validate_scenario(s: Scenario) -> None:
     """Check every field's range (not yet the path against the workspace: see diagram).
 
@@ -269,18 +299,21 @@ def validate_scenario(s: Scenario) -> None:
     if not np.isfinite(t.pitch_m):
         raise ValueError(f"trajectory.pitch_m = {t.pitch_m!r}: not finite")
     if t.kind == "spline":
-        if len(t.waypoints_m) < 2:
+        points, times = spline_waypoints(t)
+        where = f"trajectory.waypoints_csv {t.waypoints_csv!r}" if t.waypoints_csv else ""
+        if len(points) < 2:
             raise ValueError(
-                f"trajectory.waypoints_m = {t.waypoints_m!r}: expected at least 2 waypoints"
+                f"{where or 'trajectory.waypoints_m'} = {points!r}: expected at least 2 waypoints"
             )
-        for k, point in enumerate(t.waypoints_m):
-            _sized(point, nt, f"trajectory.waypoints_m[{k}]", of_task)
-        times = np.asarray(t.waypoint_times_s, dtype=float)
-        if (times.shape != (len(t.waypoints_m),) or not np.all(np.isfinite(times))
+        for k, point in enumerate(points):
+            _sized(point, nt, f"{where or 'trajectory.waypoints_m'}[{k}]", of_task)
+        times = np.asarray(times, dtype=float)
+        if (times.shape != (len(points),) or not np.all(np.isfinite(times))
                 or times[0] < 0 or np.any(np.diff(times) <= 0)):
             raise ValueError(
-                f"trajectory.waypoint_times_s = {t.waypoint_times_s!r}: expected "
-                f"{len(t.waypoints_m)} strictly increasing times >= 0 s (one a waypoint)"
+                f"{where + ' times' if where else 'trajectory.waypoint_times_s'} = "
+                f"{times.tolist()!r}: expected {len(points)} strictly increasing times >= 0 s "
+                "(one a waypoint)"
             )
     _positive(t.travel_time_s, "trajectory.travel_time_s")
     _positive(t.radius_m, "trajectory.radius_m")
