@@ -37,10 +37,11 @@ FIVEBAR = "fivebar"
 class PathKinematics:
     """Inverse kinematics of a task-space path on a :class:`NumericKinematics`.
 
-    Each solve starts from the previous solution (so consecutive points of a path stay on
-    the working mode's branch and Newton converges in one or two iterations); if that fails
-    (a jump across an unreachable region), from the reference configuration. The result
-    differs from a solve started at the reference by Newton's tolerance (~1e-14) only.
+    A solve starts from the previous solution when the new point is within one continuation
+    step (``max_task_step``) of the previous one, as consecutive points of a path are (Newton
+    then converges in one or two iterations); otherwise, or if that fails, from the reference
+    configuration (the working mode), as :meth:`NumericKinematics.inverse` does by default.
+    Either way the result is the working mode's solution to Newton's tolerance (~1e-14).
     """
 
     def __init__(self, kinematics: NumericKinematics):
@@ -48,21 +49,30 @@ class PathKinematics:
         self.coordinates = kinematics.coordinates
         self.num_task = kinematics.num_task
         self._active = kinematics.active_q_index
-        self._last: np.ndarray | None = None
+        self._last: tuple[np.ndarray, np.ndarray] | None = None  # (x, q) of the last solve
 
-    def _solve(self, call):
-        if self._last is not None:
-            try:
-                return call(self._last)
-            except ValueError:
-                pass
-        return call(None)
+    def _solve(self, x, call):
+        x = np.asarray(x, dtype=float)
+        last = self._last
+        result = None
+        if last is not None and x.shape == last[0].shape:
+            dx = x - last[0]
+            if "phi" in self.coordinates:
+                dx[-1] = (dx[-1] + np.pi) % (2.0 * np.pi) - np.pi
+            if float(np.max(np.abs(dx))) <= self.numeric.max_task_step:
+                try:
+                    result = call(last[1])
+                except ValueError:
+                    result = None
+        if result is None:
+            result = call(None)
+        q = result[0] if isinstance(result, tuple) else result
+        self._last = (x.copy(), q)
+        return result
 
     def inverse_positions(self, x) -> np.ndarray:
         """Plant positions of the closed chain with task coordinates ``x``."""
-        q = self._solve(lambda guess: self.numeric.inverse(x, guess=guess))
-        self._last = q
-        return q
+        return self._solve(x, lambda guess: self.numeric.inverse(x, guess=guess))
 
     def inverse_kinematics(self, x) -> np.ndarray:
         """Active positions for task coordinates ``x`` (raises outside the workspace)."""
@@ -81,9 +91,8 @@ class PathKinematics:
         """``(q_a, v_a, vdot_a)`` of a task motion: IK, ``J_x^-1 xdot``,
         ``J_x^-1 (xddot - Jdot_x v_a)`` (:meth:`NumericKinematics.joint_motion`)."""
         q, v_a, vdot_a = self._solve(
-            lambda guess: self.numeric.joint_motion(x, xdot, xddot, guess=guess)
+            x, lambda guess: self.numeric.joint_motion(x, xdot, xddot, guess=guess)
         )
-        self._last = q
         return q[self._active].copy(), v_a, vdot_a
 
 
