@@ -368,3 +368,21 @@ def test_spline_waypoints_from_a_csv_file(tmp_path):
     s.trajectory.waypoints_m = [[0.0, 0.1, -1.0], [0.1, 0.0, -1.0]]
     with pytest.raises(ValueError, match="are both given: expected one of them"):
         validate_scenario(s)
+
+
+def test_cli_simulate_and_diagram_on_the_new_mechanisms(tmp_path, capsys):
+    import json
+
+    from drake_rbfn.cli import main
+
+    assert main(["simulate", "three_rrr_circle_ctc", "--duration", "0.6", "--out",
+                 str(tmp_path)]) == 0
+    line = [x for x in capsys.readouterr().out.splitlines() if "RMS e over window" in x][0]
+    assert " mm, y " in line and " mrad;" in line and "phi" in line
+    metrics = json.loads((tmp_path / "three_rrr_circle_ctc_metrics.json").read_text())
+    assert set(metrics["ee_rms_error_rad"]) == {"phi"}
+    series = np.load(tmp_path / "three_rrr_circle_ctc_timeseries.npz")
+    assert series["p"].shape[1] == 3 and series["q_a"].shape[1] == 3
+    out = tmp_path / "delta.dot"
+    assert main(["diagram", "delta_helix_full", "--out", str(out)]) == 0
+    assert "RbfnBank" in out.read_text()
