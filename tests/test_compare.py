@@ -53,7 +53,7 @@ def test_files_and_shape(compared):
 
 
 def test_a_failed_case_keeps_the_others(tmp_path, monkeypatch):
-    import drake_rbfn.compare as module
+    import drake_rbfn.reproduce as module  # compare loads its cases through it
 
     real = module.load_scenario
 

@@ -29,8 +29,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 from .plots import save_figure
-from .reproduce import drake_version, run_cases
-from .scenario import load_scenario
+from .reproduce import drake_version, load_cases, run_cases
 from .simulate import SimulationResult
 
 COMPARISON_CASES = (
@@ -199,13 +198,7 @@ def compare(
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     jobs = jobs if jobs is not None else min(2, os.cpu_count() or 1)
-    scenarios = {}
-    for name in cases:
-        s = load_scenario(name)
-        s.plant.kind = plant
-        if duration_s is not None:
-            s.duration_s = duration_s
-        scenarios[name] = s
+    scenarios = load_cases(cases, plant=plant, duration_s=duration_s)
     log(f"Comparing {len(scenarios)} cases on the {plant} plant, {jobs} jobs")
     start = time.perf_counter()
     failures = {}

@@ -76,6 +76,18 @@ def summary_table(cases: dict) -> str:
     return "\n".join(lines) + "\n"
 
 
+def load_cases(names, *, plant: str, duration_s: float | None = None) -> dict:
+    """The scenarios ``names`` (name -> Scenario) on ``plant``, shortened to ``duration_s``."""
+    scenarios = {}
+    for name in names:
+        s = load_scenario(name)
+        s.plant.kind = plant
+        if duration_s is not None:
+            s.duration_s = duration_s
+        scenarios[name] = s
+    return scenarios
+
+
 def _run_case(scenario_yaml: str) -> SimulationResult:
     return simulate(scenario_from_yaml(scenario_yaml))
 
@@ -182,13 +194,7 @@ def reproduce(
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     jobs = jobs if jobs is not None else min(2, os.cpu_count() or 1)
-    scenarios = {}
-    for name in PAPER_CASES:
-        s = load_scenario(name)
-        s.plant.kind = plant
-        if duration_s is not None:
-            s.duration_s = duration_s
-        scenarios[name] = s
+    scenarios = load_cases(PAPER_CASES, plant=plant, duration_s=duration_s)
     log(f"Reproducing Le & Kang 2014 on the {plant} plant: {len(scenarios)} cases, {jobs} jobs")
     start = time.perf_counter()
     figure_dir = out_dir / "figures"
