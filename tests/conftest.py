@@ -102,3 +102,20 @@ def workspace_states(bar, rng):
         return _sample_states(bar, rng, n)
 
     return sample
+
+
+def load_script(relative_path: str):
+    """Import a script of the repository (e.g. ``"scripts/plant_agreement_study.py"``) as a module.
+
+    Registered in ``sys.modules`` under its stem, so that dataclasses resolve their annotations.
+    """
+    import importlib.util
+    import sys
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parents[1] / relative_path
+    spec = importlib.util.spec_from_file_location(path.stem, path)
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = module
+    spec.loader.exec_module(module)
+    return module

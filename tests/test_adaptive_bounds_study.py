@@ -5,27 +5,17 @@ for every adapted group to move (the Slotine-Li friction and bias estimates leav
 initial values within the first second, the RBFN weights within the first lap).
 """
 
-import importlib.util
-import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
 
-SCRIPT = Path(__file__).resolve().parents[1] / "scripts" / "adaptive_bounds_study.py"
+from conftest import load_script
+
 DURATION_S = 3.0
 DRIFT_WINDOW_S = 1.0
 
 
-def _load():
-    spec = importlib.util.spec_from_file_location("adaptive_bounds_study", SCRIPT)
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[spec.name] = module
-    spec.loader.exec_module(module)
-    return module
-
-
-study_module = _load()
+study_module = load_script("scripts/adaptive_bounds_study.py")
 
 
 @pytest.fixture(scope="module")

@@ -9,13 +9,11 @@ between the two plants, e.g. friction, COM or gravity applied differently, or a 
 not applied) fails the ratio and the extrapolation.
 """
 
-import importlib.util
-import sys
-from pathlib import Path
 
 import pytest
 
-SCRIPT = Path(__file__).resolve().parents[1] / "scripts" / "plant_agreement_study.py"
+from conftest import load_script
+
 CASE = "linear_rbfn_tuned"
 DURATION_S = 2.0
 STEPS_MS = (1.0, 0.5)
@@ -38,15 +36,7 @@ EXTRAPOLATION_RTOL = 0.02
 TRAJECTORY_RATIO_RANGE = (0.4, 0.6)
 
 
-def _load():
-    spec = importlib.util.spec_from_file_location("plant_agreement_study", SCRIPT)
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[spec.name] = module
-    spec.loader.exec_module(module)
-    return module
-
-
-study_module = _load()
+study_module = load_script("scripts/plant_agreement_study.py")
 
 
 @pytest.fixture(scope="module")
