@@ -51,13 +51,9 @@ COMPARISON_CASES = (
 
 def _controller(scenario) -> dict:
     c = scenario.controller
-    if c.kind.startswith("rbfn"):
-        rbfn = c.rbfn
-        law = getattr(rbfn, "law", "paper")
-        inputs = [
-            {"signal": i.signal, "scale": i.scale} for i in getattr(rbfn, "inputs", [])
-        ] or [{"signal": "e", "scale": 1.0}, {"signal": "edot", "scale": 1.0}]
-        return {"kind": c.kind, "law": law, "inputs": inputs}
+    if c.kind in ("rbfn_weights", "rbfn_full"):
+        inputs = [{"signal": i.signal, "scale": i.scale} for i in c.rbfn.inputs]
+        return {"kind": c.kind, "law": c.rbfn.law, "inputs": inputs}
     if c.kind == "slotine_li":
         return {"kind": c.kind, "law": "slotine_li", "inputs": ["q", "v", "v_r", "vdot_r"]}
     return {"kind": c.kind, "law": None, "inputs": ["q", "v", "q_d", "v_d", "vdot_d"]}
