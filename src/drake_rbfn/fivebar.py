@@ -18,9 +18,11 @@ from pathlib import Path
 import numpy as np
 
 from .dynamics import ActiveJointDynamics
+from .fivebar_dynamics import FiveBarClosedForm
 from .kinematics import DEFAULT_MIN_MARGIN, FiveBarGeometry, FiveBarKinematics
 from .mechanism import (
     fivebar_urdf,
+    inertial_parameter_rows,
     make_discrete_plant,
     make_open_chain_plant,
     read_loop_closures,
@@ -163,3 +165,45 @@ class FiveBar:
     def active_dynamics(self, q_a, v_a) -> tuple[np.ndarray, np.ndarray]:
         """(Ma, Ca) at (q_a, v_a), from the open-chain MultibodyPlant."""
         return self.dynamics.active_dynamics(q_a, v_a)
+
+    # Agreement the closed form must show with the general computation at the check state,
+    # relative to the torque's size: round-off is ~1e-15; a model outside the closed form's
+    # assumptions (a COM off its link's axis) differs at the size of that offset.
+    CLOSED_FORM_TOLERANCE = 1e-10
+
+    def closed_form_dynamics(self, inertial=None) -> FiveBarClosedForm | None:
+        """The closed-form dynamics (:mod:`drake_rbfn.fivebar_dynamics`) of this five-bar with
+        ``inertial`` parameters (:func:`~drake_rbfn.mechanism.inertial_parameters` layout;
+        default the model's), or None where it does not reproduce the general
+        (MultibodyPlant) dynamics to :attr:`CLOSED_FORM_TOLERANCE` at a check state (the
+        configuration above the base's midpoint, with velocities and accelerations of 1 to
+        3 rad/s, rad/s^2).
+        """
+        dynamics = self.dynamics
+        inertial = dynamics.default_inertial_parameters() if inertial is None else inertial
+        rows = inertial_parameter_rows(self.plant, inertial)
+        g = self.geometry
+        chains = []
+        for chain, (a, p) in enumerate((("a1", "p1"), ("a2", "p2")), start=1):
+            prox = rows[self.plant.GetJointByName(a).child_body().name()]
+            dist = rows[self.plant.GetJointByName(p).child_body().name()]
+            m1, x1, y1, iz1 = (float(prox[k]) for k in (0, 1, 2, 6))
+            m2, r2, iz2 = (float(dist[k]) for k in (0, 1, 6))
+            chains.append(
+                FiveBarClosedForm.chain_constants(
+                    g, (m1, iz1 + m1 * (x1 * x1 + y1 * y1)), (m2, r2, iz2), chain
+                )
+            )
+        closed = FiveBarClosedForm(self.kinematics, tuple(chains))
+        try:
+            q_a = self.kinematics.inverse_kinematics((0.5 * g.l0, 0.75 * (g.l11 + g.l12)))
+        except ValueError:
+            return None
+        ws = dynamics.new_workspace(inertial)
+        v, u, w = np.array([1.0, -2.0]), np.array([3.0, 1.5]), np.array([-1.0, 2.5])
+        expected = dynamics.inverse_dynamics(q_a, v, u, w, ws=ws)
+        got = closed.inverse_dynamics(q_a, v, u, w)
+        tolerance = self.CLOSED_FORM_TOLERANCE * np.abs(expected).max()
+        if not np.all(np.abs(got - expected) <= tolerance):
+            return None
+        return closed

@@ -147,7 +147,12 @@ def make_discrete_plant(builder, urdf_text: str, *, time_step_s: float):
     """
     if not (np.isfinite(time_step_s) and time_step_s > 0):
         raise ValueError(f"time_step_s = {time_step_s!r}: expected a finite step > 0 s")
-    config = MultibodyPlantConfig(time_step=time_step_s, discrete_contact_approximation="sap")
+    # Unsampled output ports: the step is a plain discrete update (nothing here reads the
+    # sampled contact or reaction outputs), so the simulator need not redetermine the
+    # diagram's witness functions after every step, as it does after unrestricted updates.
+    config = MultibodyPlantConfig(
+        time_step=time_step_s, discrete_contact_approximation="sap", use_sampled_output_ports=False
+    )
     plant, scene_graph = AddMultibodyPlant(config, builder)
     _add_model(plant, urdf_text)
     plant.Finalize()
@@ -176,6 +181,13 @@ def inertial_parameters(plant: MultibodyPlant, context) -> np.ndarray:
         I_com = M.Shift(p).CalcRotationalInertia()  # about the COM, body frame
         rows.append(np.concatenate([[M.get_mass()], p, I_com.get_moments(), I_com.get_products()]))
     return np.concatenate(rows)
+
+
+def inertial_parameter_rows(plant: MultibodyPlant, theta) -> dict[str, np.ndarray]:
+    """:func:`inertial_parameters`' vector ``theta`` as one 10-entry row per body name."""
+    bodies = _bodies(plant)
+    theta = np.asarray(theta, dtype=float).reshape(len(bodies), INERTIAL_PARAMETERS_PER_BODY)
+    return {body.name(): row for body, row in zip(bodies, theta, strict=True)}
 
 
 def set_inertial_parameters(plant: MultibodyPlant, context, theta) -> None:

@@ -2,7 +2,8 @@
 
 from __future__ import annotations
 
-from pydrake.systems.framework import BasicVector, LeafSystem
+from pydrake.common.value import AbstractValue
+from pydrake.systems.framework import BasicVector, LeafSystem, ValueProducer
 
 from ..dynamics import declare_dynamics_workspace
 
@@ -21,6 +22,11 @@ class NominalDynamics(LeafSystem):
     (``inertial``, :func:`~drake_rbfn.mechanism.inertial_parameters` layout, default the
     nominal model's), and each Context has its own plant context in a cache entry, so
     contexts never share model state.
+
+    Fast path: a model with a closed form of its dynamics (the five-bar's,
+    :meth:`~drake_rbfn.fivebar.FiveBar.closed_form_dynamics`) is evaluated through it, in a
+    cache entry per Context built from the ``inertial`` parameter; where the closed form does
+    not reproduce the general dynamics for those parameters, the block uses the general path.
 
     .. pydrake_system::
 
@@ -47,6 +53,22 @@ class NominalDynamics(LeafSystem):
         self.inertial_parameter_index, self._workspace = declare_dynamics_workspace(
             self, nominal.dynamics
         )
+        self._closed_form = None
+        make_closed_form = getattr(nominal, "closed_form_dynamics", None)
+        if make_closed_form is not None:
+            entry = self.DeclareCacheEntry(
+                "closed_form_dynamics",
+                ValueProducer(
+                    allocate=lambda: AbstractValue.Make(_ClosedForm()),
+                    calc=lambda context, value: value.get_mutable_value().set(
+                        make_closed_form(
+                            context.get_numeric_parameter(self.inertial_parameter_index).value()
+                        )
+                    ),
+                ),
+                {self.numeric_parameter_ticket(self.inertial_parameter_index)},
+            )
+            self._closed_form = entry.Eval
         na = nominal.dynamics.num_active
         self._q = self.DeclareVectorInputPort("q", na)
         self._v = self.DeclareVectorInputPort("v", na)
@@ -62,12 +84,30 @@ class NominalDynamics(LeafSystem):
             | {self.numeric_parameter_ticket(self.inertial_parameter_index)},
         )
 
+    def uses_closed_form(self, context) -> bool:
+        """Whether ``context``'s model is evaluated in closed form (else through the plant)."""
+        return self._closed_form is not None and self._closed_form(context).dynamics is not None
+
     def _calc_tau(self, context, output):
-        tau = self._dynamics.inverse_dynamics(
+        args = (
             self._q.Eval(context),
             self._v.Eval(context),
             self._vdot_ref.Eval(context),
             self._v_ref.Eval(context),
-            ws=self._workspace(context),
         )
+        closed = self._closed_form(context).dynamics if self._closed_form is not None else None
+        if closed is not None:
+            tau = closed.inverse_dynamics(*args)
+        else:
+            tau = self._dynamics.inverse_dynamics(*args, ws=self._workspace(context))
         output.SetFromVector(tau)
+
+
+class _ClosedForm:
+    """The cache entry's value: a closed-form model or None (use the general path)."""
+
+    def __init__(self):
+        self.dynamics = None
+
+    def set(self, dynamics) -> None:
+        self.dynamics = dynamics
