@@ -18,7 +18,13 @@ def test_ports_and_sizes():
     assert system.GetOutputPort("generalized_force").size() == 4
 
 
-@pytest.mark.parametrize("t, on", [(0.0, False), (2.4999, False), (2.5, True), (9.0, True)])
+# Around the step to the last float before it, and far beyond the breaks (t0 -+ 1 s) of the
+# zero-order hold that produces it.
+@pytest.mark.parametrize(
+    "t, on",
+    [(-100.0, False), (0.0, False), (2.4999, False), (np.nextafter(2.5, 0.0), False),
+     (2.5, True), (3.5, True), (9.0, True), (1e6, True)],
+)
 def test_step_value(t, on):
     system = make()
     context = system.CreateDefaultContext()
@@ -27,6 +33,7 @@ def test_step_value(t, on):
     # Applied force is -d_a on the active joints (d_a enters on the friction side).
     expected = np.array([-1.0, 0.0, 0.5, 0.0]) if on else np.zeros(4)
     np.testing.assert_array_equal(out, expected)
+    np.testing.assert_array_equal(system.value(t), expected)
 
 
 def test_bad_magnitude():

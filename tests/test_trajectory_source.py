@@ -250,6 +250,7 @@ def test_a_sap_run_asks_for_no_time_off_the_grid(monkeypatch):
         calls["n"] = 0
         simulate(s)
         solved[plant] = calls["n"]
-    # SAP: every stage time is a grid time, none is solved directly; the reduced plant's
-    # variable steps are not on a grid, so it solves its ~3 stage times per step directly
-    assert solved["sap"] == 0 and solved["reduced"] > 100, solved
+    # SAP: every stage time is a grid time, none is solved directly (the one solve is the
+    # construction's check of t = 0); the reduced plant's variable steps are not on a grid,
+    # so it solves its ~3 stage times per step directly
+    assert solved["sap"] == 1 and solved["reduced"] > 100, solved

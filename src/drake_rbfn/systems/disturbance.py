@@ -5,10 +5,12 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 import numpy as np
-from pydrake.systems.framework import BasicVector, LeafSystem
+from pydrake.systems.framework import Diagram, DiagramBuilder
+from pydrake.systems.primitives import TrajectorySource
+from pydrake.trajectories import PiecewisePolynomial
 
 
-class StepDisturbance(LeafSystem):
+class StepDisturbance(Diagram):
     """A step disturbance ``d_a(t) = d`` for ``t >= t0`` (0 before), which stays on.
 
     .. pydrake_system::
@@ -22,7 +24,10 @@ class StepDisturbance(LeafSystem):
             indices (the disturbance enters the plant equation on the friction side,
             ``Ma qdd + Ca qd + f_a + d_a = tau``), 0 elsewhere.
 
-    The output depends on time only.
+    The output depends on time only. It is evaluated in C++: a Drake ``TrajectorySource`` of a
+    zero-order-hold ``PiecewisePolynomial`` with breaks ``t0 - 1, t0, t0 + 1`` and values
+    ``0, -d, -d`` (held beyond its breaks, so 0 for every t < t0 and -d for every t >= t0),
+    inside a Diagram that names its port.
     """
 
     def __init__(
@@ -47,16 +52,15 @@ class StepDisturbance(LeafSystem):
         self._on = np.zeros(self._n)
         self._on[idx] = -d
         self._t0 = float(start_time_s)
-        self.DeclareVectorOutputPort(
-            "generalized_force",
-            BasicVector(self._n),
-            self._calc,
-            prerequisites_of_calc={self.time_ticket()},
+        t0 = self._t0
+        step = PiecewisePolynomial.ZeroOrderHold(
+            [t0 - 1.0, t0, t0 + 1.0], np.column_stack([np.zeros(self._n), self._on, self._on])
         )
+        builder = DiagramBuilder()
+        source = builder.AddNamedSystem("step", TrajectorySource(step))
+        builder.ExportOutput(source.get_output_port(), "generalized_force")
+        builder.BuildInto(self)
 
     def value(self, t: float) -> np.ndarray:
         """The applied generalized force at time ``t`` (N m)."""
         return self._on.copy() if t >= self._t0 else np.zeros(self._n)
-
-    def _calc(self, context, output):
-        output.SetFromVector(self.value(context.get_time()))

@@ -2,16 +2,18 @@
 
 from __future__ import annotations
 
-import functools
 import math
 
 import numpy as np
-from pydrake.systems.framework import BasicVector, LeafSystem
+from pydrake.systems.framework import BasicVector, Diagram, DiagramBuilder, LeafSystem
+from pydrake.systems.primitives import Demultiplexer
 
 from ..trajectories import TaskSpacePath
 
+OUTPUTS = ("q_d", "v_d", "vdot_d", "p_d")
 
-class TrajectorySource(LeafSystem):
+
+class TrajectorySource(Diagram):
     """Desired joint position, velocity and acceleration of a task-space path.
 
     .. pydrake_system::
@@ -49,7 +51,39 @@ class TrajectorySource(LeafSystem):
     (a difference of ~1e-15 |v_d| rad, i.e. rounding). Any other time, and a grid time the
     batch rejects, is computed on its own as without the grid, so the values never depend on
     whether a time was on the grid beyond rounding.
+
+    Structure: one LeafSystem, :class:`DesiredMotion`, computes all four at a time into one
+    output ``[q_d; v_d; vdot_d; p_d]``, which Drake caches per time; a ``Demultiplexer``
+    splits it into the named ports. So the simulator crosses into Python once per distinct
+    time it asks for (three per plant step under RK3), not once per port.
     """
+
+    def __init__(
+        self,
+        kinematics,
+        path: TaskSpacePath,
+        *,
+        grid_period_s: float | None = None,
+    ):
+        super().__init__()
+        motion = DesiredMotion(kinematics, path, grid_period_s=grid_period_s)
+        builder = DiagramBuilder()
+        builder.AddNamedSystem("motion", motion)
+        split = builder.AddNamedSystem("split", Demultiplexer(list(motion.sizes)))
+        builder.Connect(motion.get_output_port(), split.get_input_port())
+        for k, name in enumerate(OUTPUTS):
+            builder.ExportOutput(split.get_output_port(k), name)
+        builder.BuildInto(self)
+        self._motion = motion
+
+    def values(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """(q_d, v_d, vdot_d, p_d) at time ``t`` (s); copies, safe to modify."""
+        return self._motion.values(t)
+
+
+class DesiredMotion(LeafSystem):
+    """The desired motion of :class:`TrajectorySource` as one output ``desired`` =
+    ``[q_d; v_d; vdot_d; p_d]`` (sizes :attr:`sizes`), a function of time only."""
 
     BATCH = 2000  # grid times per vectorised batch
 
@@ -76,42 +110,29 @@ class TrajectorySource(LeafSystem):
         )
         self._grid_period = float(grid_period_s) if use_grid else None
         self._batches: dict[int, tuple[np.ndarray, np.ndarray]] = {}  # two newest: rows, ok
-        # The four outputs are pure functions of time, so values computed for one time are
-        # valid for any context at that time. Keeping the last (t, values) lets the four output
-        # calculations of one time step share one inverse kinematics solve instead of four.
-        # (t, values) is one attribute, replaced in a single assignment, so a reader never
-        # sees the values of one time paired with another time.
-        self._cache: tuple[float, tuple[np.ndarray, ...]] | None = None
-        q_d, _, _, p_d = self.values(0.0)
-        na, nt = q_d.size, p_d.size
-        for name, size, index in (
-            ("q_d", na, 0),
-            ("v_d", na, 1),
-            ("vdot_d", na, 2),
-            ("p_d", nt, 3),
-        ):
-            self.DeclareVectorOutputPort(
-                name,
-                BasicVector(size),
-                functools.partial(self._calc, index),
-                prerequisites_of_calc={self.time_ticket()},
-            )
+        p, pdot, pddot = path.evaluate(0.0)  # raises for a start outside the workspace
+        q_d, _, _ = kinematics.joint_motion(p, pdot, pddot)
+        na = np.asarray(q_d).size
+        self.sizes = (na, na, na, np.asarray(p).size)  # of q_d, v_d, vdot_d, p_d
+        self.DeclareVectorOutputPort(
+            "desired",
+            BasicVector(sum(self.sizes)),
+            self._calc,
+            prerequisites_of_calc={self.time_ticket()},
+        )
 
-    def _values(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    def _row(self, t: float) -> np.ndarray:
+        """[q_d, v_d, vdot_d, p_d] at ``t``: a tabulated row (read-only) or a new array."""
         t = float(t)
-        cache = self._cache
-        if cache is None or cache[0] != t:
-            values = self._grid_values(t) if self._grid_period is not None else None
-            if values is None:
-                p, pdot, pddot = self._path.evaluate(t)
-                q_d, v_d, vdot_d = self._kinematics.joint_motion(p, pdot, pddot)
-                values = (q_d, v_d, vdot_d, np.asarray(p, dtype=float))
-            cache = (t, values)
-            self._cache = cache
-        return cache[1]
+        row = self._grid_row(t) if self._grid_period is not None else None
+        if row is None:
+            p, pdot, pddot = self._path.evaluate(t)
+            q_d, v_d, vdot_d = self._kinematics.joint_motion(p, pdot, pddot)
+            row = np.concatenate([q_d, v_d, vdot_d, np.asarray(p, dtype=float)])
+        return row
 
-    def _grid_values(self, t: float):
-        """The tabulated values at ``t`` if it is (to 16 ulps) a valid grid time, else None."""
+    def _grid_row(self, t: float):
+        """The tabulated row at ``t`` if it is (to 16 ulps) a valid grid time, else None."""
         k = round(t / self._grid_period)
         if k < 0 or abs(t - k * self._grid_period) > 16.0 * math.ulp(t):
             return None
@@ -120,21 +141,15 @@ class TrajectorySource(LeafSystem):
         if batch is None:
             batch = self._tabulate(b)
         rows, ok = batch
-        if not ok[i]:
-            return None
-        row = rows[i]
-        return tuple(row[part] for part in self._slices)
+        return rows[i] if ok[i] else None
 
     def _tabulate(self, b: int) -> tuple[np.ndarray, np.ndarray]:
         """Batch ``b``: rows [q_d, v_d, vdot_d, p_d] at grid times b BATCH ... (b + 1) BATCH - 1."""
         k = np.arange(b * self.BATCH, (b + 1) * self.BATCH)
         P, Pd, Pdd = self._path.evaluate_many(k * self._grid_period)
         q, v, vdot, ok = self._kinematics.joint_motion_batch(P, Pd, Pdd)
-        na, nt = q.shape[1], P.shape[1]
-        self._slices = (slice(0, na), slice(na, 2 * na), slice(2 * na, 3 * na),
-                        slice(3 * na, 3 * na + nt))
         rows = np.concatenate([q, v, vdot, P], axis=1)
-        rows.flags.writeable = False  # rows are shared by the outputs (SetFromVector copies)
+        rows.flags.writeable = False  # rows are handed out (SetFromVector copies)
         if len(self._batches) >= 2:  # time moves forward: keep the newest two batches
             del self._batches[min(self._batches)]
         self._batches[b] = (rows, ok)
@@ -142,7 +157,9 @@ class TrajectorySource(LeafSystem):
 
     def values(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """(q_d, v_d, vdot_d, p_d) at time ``t`` (s); copies, safe to modify."""
-        return tuple(x.copy() for x in self._values(t))
+        row = self._row(t)
+        ends = np.cumsum(self.sizes)
+        return tuple(row[end - n : end].copy() for n, end in zip(self.sizes, ends, strict=True))
 
-    def _calc(self, index: int, context, output) -> None:
-        output.SetFromVector(self._values(context.get_time())[index])  # SetFromVector copies
+    def _calc(self, context, output) -> None:
+        output.SetFromVector(self._row(context.get_time()))  # SetFromVector copies
