@@ -112,3 +112,48 @@ def test_nominal_dynamics_paths_agree(nominal, workspace_states, rng):
             expected = nominal.dynamics.inverse_dynamics(state.q, state.v, vdot_ref, v_ref, ws=ws)
             np.testing.assert_allclose(got, expected, rtol=0, atol=RTOL * np.abs(expected).max())
     assert not system.uses_closed_form(context)  # the last parameters: COM off the axis
+
+
+def test_forward_dynamics_equals_multibody_plant(nominal, workspace_states, rng):
+    """Ma vdot = Psi^T (B u + Q_O - d v_O) - Ca v in closed form and through the plant, with
+    the plant-layout Psi (relative elbow angles) equal to the plant's."""
+    closed = nominal.closed_form_dynamics()
+    dyn = nominal.dynamics
+    for state in workspace_states(20):
+        u, Q = rng.uniform(-2, 2, size=2), rng.uniform(-1, 1, size=4)
+        vdot, psi = closed.forward_dynamics(state.q, state.v, u, Q)
+        expected = dyn.forward_dynamics(state.q, state.v, u, Q)
+        np.testing.assert_allclose(vdot, expected, rtol=0, atol=RTOL * np.abs(expected).max())
+        np.testing.assert_allclose(psi, dyn.psi(state.q), rtol=0, atol=1e-13)
+
+
+def test_reduced_plant_paths_agree(workspace_states, rng):
+    """ReducedPlant's closed-form path against its general path: the same model, once
+    through a wrapper that hides its closed form."""
+    from drake_rbfn.systems.reduced_plant import ReducedPlant
+
+    bar = FiveBar.paper()
+
+    class General:  # the same model, without its closed form
+        def __getattr__(self, name):
+            if name == "closed_form_dynamics":
+                raise AttributeError(name)
+            return getattr(bar, name)
+
+    fast, general = ReducedPlant(bar), ReducedPlant(General())
+    contexts = [system.CreateDefaultContext() for system in (fast, general)]
+    assert fast.uses_closed_form(contexts[0]) and not general.uses_closed_form(contexts[1])
+    for state in workspace_states(10):
+        u, Q = rng.uniform(-2, 2, size=2), rng.uniform(-1, 1, size=4)
+        out = []
+        for system, context in zip((fast, general), contexts, strict=True):
+            system.set_active_state(context, state.q, state.v)
+            system.GetInputPort("actuation").FixValue(context, u)
+            system.GetInputPort("applied_generalized_force").FixValue(context, Q)
+            derivatives = system.AllocateTimeDerivatives()
+            system.CalcTimeDerivatives(context, derivatives)
+            x = system.GetOutputPort("state").Eval(context)
+            out.append((derivatives.CopyToVector(), np.array(x)))
+        (d_fast, x_fast), (d_gen, x_gen) = out
+        np.testing.assert_allclose(d_fast, d_gen, rtol=0, atol=RTOL * np.abs(d_gen).max())
+        np.testing.assert_allclose(x_fast, x_gen, rtol=0, atol=1e-13)

@@ -106,16 +106,16 @@ class ActiveJointDynamics:
             for c in loop_closures
         ]
         self._world = world
-        self._B = plant.MakeActuationMatrix()
+        self.actuation_matrix = plant.MakeActuationMatrix()  # B: actuators -> velocities
         self._active_then_passive = np.concatenate([self.active_index, self.passive_index])
         self._positions_from_active_then_passive = np.argsort(self._active_then_passive)
         self._psi_template = np.zeros((n, self.num_active))
         self._psi_template[self.active_index] = np.eye(self.num_active)
-        self._damping = np.zeros(n)
+        self.joint_damping = np.zeros(n)  # d, N m s/rad per velocity
         for k in range(plant.num_joints()):
             joint = plant.get_joint(JointIndex(k))
             if joint.num_velocities() == 1:
-                self._damping[joint.velocity_start()] = joint.default_damping_vector()[0]
+                self.joint_damping[joint.velocity_start()] = joint.default_damping_vector()[0]
 
     @property
     def context(self):
@@ -356,7 +356,7 @@ class ActiveJointDynamics:
         ``Q_O`` the applied generalized force of the open chain and ``d`` the joint damping.
         """
         t = self.terms(q_a, v_a, ws=ws)
-        tau_O = self._B @ np.asarray(u, dtype=float) - self._damping * t["v_O"]
+        tau_O = self.actuation_matrix @ np.asarray(u, dtype=float) - self.joint_damping * t["v_O"]
         if generalized_force is not None:
             tau_O = tau_O + np.asarray(generalized_force, dtype=float)
         rhs = t["psi"].T @ tau_O - t["Ca_v"] - t["Ga"]
@@ -411,6 +411,40 @@ def declare_dynamics_workspace(system: LeafSystem, dynamics: ActiveJointDynamics
         {system.numeric_parameter_ticket(index)},
     )
     return index, entry.Eval
+
+
+def declare_closed_form_dynamics(system: LeafSystem, model, parameter_index):
+    """Give ``system`` a cache entry with ``model``'s closed-form dynamics for its Context's
+    inertial parameters (numeric parameter ``parameter_index``, from
+    :func:`declare_dynamics_workspace`).
+
+    ``model.closed_form_dynamics(inertial)`` returns the closed form, or None where there is
+    none for those parameters (the five-bar's: :meth:`~drake_rbfn.fivebar.FiveBar.
+    closed_form_dynamics`). Returns ``closed_form_of(context) -> closed form | None``; a model
+    without ``closed_form_dynamics`` declares nothing and always gets None.
+    """
+    make = getattr(model, "closed_form_dynamics", None)
+    if make is None:
+        return lambda context: None
+
+    def calc(context, value):
+        value.get_mutable_value().dynamics = make(
+            context.get_numeric_parameter(parameter_index).value()
+        )
+
+    entry = system.DeclareCacheEntry(
+        "closed_form_dynamics",
+        ValueProducer(allocate=lambda: AbstractValue.Make(_ClosedFormSlot()), calc=calc),
+        {system.numeric_parameter_ticket(parameter_index)},
+    )
+    return lambda context: entry.Eval(context).dynamics
+
+
+class _ClosedFormSlot:
+    """A cache entry's value: a closed-form model, or None (use the general path)."""
+
+    def __init__(self):
+        self.dynamics = None
 
 
 @dataclass(frozen=True)

@@ -194,16 +194,28 @@ class FiveBar:
                     g, (m1, iz1 + m1 * (x1 * x1 + y1 * y1)), (m2, r2, iz2), chain
                 )
             )
-        closed = FiveBarClosedForm(self.kinematics, tuple(chains))
+        plant = (self.position_index, dynamics.actuation_matrix, dynamics.joint_damping)
+        closed = FiveBarClosedForm(self.kinematics, tuple(chains), plant)
         try:
             q_a = self.kinematics.inverse_kinematics((0.5 * g.l0, 0.75 * (g.l11 + g.l12)))
         except ValueError:
             return None
         ws = dynamics.new_workspace(inertial)
         v, u, w = np.array([1.0, -2.0]), np.array([3.0, 1.5]), np.array([-1.0, 2.5])
-        expected = dynamics.inverse_dynamics(q_a, v, u, w, ws=ws)
-        got = closed.inverse_dynamics(q_a, v, u, w)
-        tolerance = self.CLOSED_FORM_TOLERANCE * np.abs(expected).max()
-        if not np.all(np.abs(got - expected) <= tolerance):
-            return None
+        Q = np.array([0.5, -1.0, 2.0, 0.25])  # an open-chain generalized force, N m
+        checks = (
+            (
+                closed.inverse_dynamics(q_a, v, u, w),
+                dynamics.inverse_dynamics(q_a, v, u, w, ws=ws),
+            ),
+            (
+                closed.forward_dynamics(q_a, v, u, Q)[0],
+                dynamics.forward_dynamics(q_a, v, u, Q, ws=ws),
+            ),
+        )
+        for got, expected in checks:
+            if not np.all(
+                np.abs(got - expected) <= self.CLOSED_FORM_TOLERANCE * np.abs(expected).max()
+            ):
+                return None
         return closed

@@ -45,14 +45,68 @@ class FiveBarClosedForm:
     """``Ma(q) u + Ca(q, v) w`` of the five-bar in closed form (module docstring).
 
     ``chains`` are the two chains' constants; ``kinematics`` the closed-form kinematics that
-    gives the passive angles of the assembly (elbows-out).
+    gives the passive angles of the assembly (elbows-out). ``plant`` (optional, needed by
+    :meth:`plant_psi` and :meth:`forward_dynamics`, which work in the open-chain plant's
+    layout) is ``(position_index, actuation_matrix, joint_damping)``: the plant positions of
+    the joints a1, a2, p1, p2 (the plant's p_i are elbow angles relative to the proximal
+    links), its actuation matrix B and its joint damping per velocity.
     """
 
     def __init__(
-        self, kinematics: FiveBarKinematics, chains: tuple[ChainConstants, ChainConstants]
+        self,
+        kinematics: FiveBarKinematics,
+        chains: tuple[ChainConstants, ChainConstants],
+        plant: tuple[dict[str, int], np.ndarray, np.ndarray] | None = None,
     ):
         self.kinematics = kinematics
         self.chains = chains
+        self.plant = plant
+
+    def passive_jacobian(self, q_a) -> tuple[np.ndarray, np.ndarray]:
+        """(theta_p, J): absolute passive angles and ``J = dtheta_p/dtheta_a`` at ``q_a``."""
+        a1, a2 = float(q_a[0]), float(q_a[1])
+        _, theta_p = self.kinematics.forward_kinematics_full((a1, a2))
+        p1, p2 = float(theta_p[0]), float(theta_p[1])
+        g = self.kinematics.geometry
+        ha00, ha01 = -g.l11 * math.sin(a1), g.l21 * math.sin(a2)
+        ha10, ha11 = g.l11 * math.cos(a1), -g.l21 * math.cos(a2)
+        hp00, hp01 = -g.l12 * math.sin(p1), g.l22 * math.sin(p2)
+        hp10, hp11 = g.l12 * math.cos(p1), -g.l22 * math.cos(p2)
+        det = hp00 * hp11 - hp01 * hp10
+        J = -np.array([[hp11, -hp01], [-hp10, hp00]]) @ np.array([[ha00, ha01], [ha10, ha11]])
+        return theta_p, J / det
+
+    def plant_psi(self, J: np.ndarray) -> np.ndarray:
+        """``Psi = dq_O/dq_a`` (4 x 2) in the plant's layout, from :meth:`passive_jacobian`'s J
+        (the plant's elbow angles are relative: ``p_i - a_i``, so their rows are J_i - e_i)."""
+        index = self.plant[0]
+        psi = np.zeros((4, 2))
+        psi[index["a1"], 0] = psi[index["a2"], 1] = 1.0
+        psi[index["p1"]] = J[0] - (1.0, 0.0)
+        psi[index["p2"]] = J[1] - (0.0, 1.0)
+        return psi
+
+    def forward_dynamics(
+        self, q_a, v_a, u, generalized_force=None
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """(vdot_a, Psi): as :meth:`ActiveJointDynamics.forward_dynamics
+        <drake_rbfn.dynamics.ActiveJointDynamics.forward_dynamics>`,
+        ``Ma vdot_a = Psi^T (B u + Q_O - d v_O) - Ca v_a`` (Ga = 0), with the plant-layout Psi
+        it used (:meth:`plant_psi`)."""
+        a1, a2 = float(q_a[0]), float(q_a[1])
+        v1, v2 = float(v_a[0]), float(v_a[1])
+        theta_p, J = self.passive_jacobian((a1, a2))
+        p1, p2 = float(theta_p[0]), float(theta_p[1])
+        psi = self.plant_psi(J)
+        _, B, damping = self.plant
+        tau_O = B @ np.asarray(u, dtype=float) - damping * (psi @ np.array([v1, v2]))
+        if generalized_force is not None:
+            tau_O += np.asarray(generalized_force, dtype=float)
+        m0 = self.torque(a1, a2, p1, p2, v1, v2, 1.0, 0.0, 0.0, 0.0)  # Ma e_1
+        m1 = self.torque(a1, a2, p1, p2, v1, v2, 0.0, 1.0, 0.0, 0.0)  # Ma e_2
+        cv = self.torque(a1, a2, p1, p2, v1, v2, 0.0, 0.0, v1, v2)  # Ca v
+        Ma = np.array([[m0[0], m1[0]], [m0[1], m1[1]]])
+        return np.linalg.solve(Ma, psi.T @ tau_O - cv), psi
 
     @staticmethod
     def chain_constants(

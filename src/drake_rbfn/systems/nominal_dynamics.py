@@ -2,10 +2,9 @@
 
 from __future__ import annotations
 
-from pydrake.common.value import AbstractValue
-from pydrake.systems.framework import BasicVector, LeafSystem, ValueProducer
+from pydrake.systems.framework import BasicVector, LeafSystem
 
-from ..dynamics import declare_dynamics_workspace
+from ..dynamics import declare_closed_form_dynamics, declare_dynamics_workspace
 
 
 class NominalDynamics(LeafSystem):
@@ -53,22 +52,9 @@ class NominalDynamics(LeafSystem):
         self.inertial_parameter_index, self._workspace = declare_dynamics_workspace(
             self, nominal.dynamics
         )
-        self._closed_form = None
-        make_closed_form = getattr(nominal, "closed_form_dynamics", None)
-        if make_closed_form is not None:
-            entry = self.DeclareCacheEntry(
-                "closed_form_dynamics",
-                ValueProducer(
-                    allocate=lambda: AbstractValue.Make(_ClosedForm()),
-                    calc=lambda context, value: value.get_mutable_value().set(
-                        make_closed_form(
-                            context.get_numeric_parameter(self.inertial_parameter_index).value()
-                        )
-                    ),
-                ),
-                {self.numeric_parameter_ticket(self.inertial_parameter_index)},
-            )
-            self._closed_form = entry.Eval
+        self._closed_form = declare_closed_form_dynamics(
+            self, nominal, self.inertial_parameter_index
+        )
         na = nominal.dynamics.num_active
         self._q = self.DeclareVectorInputPort("q", na)
         self._v = self.DeclareVectorInputPort("v", na)
@@ -86,7 +72,7 @@ class NominalDynamics(LeafSystem):
 
     def uses_closed_form(self, context) -> bool:
         """Whether ``context``'s model is evaluated in closed form (else through the plant)."""
-        return self._closed_form is not None and self._closed_form(context).dynamics is not None
+        return self._closed_form(context) is not None
 
     def _calc_tau(self, context, output):
         args = (
@@ -95,19 +81,10 @@ class NominalDynamics(LeafSystem):
             self._vdot_ref.Eval(context),
             self._v_ref.Eval(context),
         )
-        closed = self._closed_form(context).dynamics if self._closed_form is not None else None
+        closed = self._closed_form(context)
         if closed is not None:
             tau = closed.inverse_dynamics(*args)
         else:
             tau = self._dynamics.inverse_dynamics(*args, ws=self._workspace(context))
         output.SetFromVector(tau)
 
-
-class _ClosedForm:
-    """The cache entry's value: a closed-form model or None (use the general path)."""
-
-    def __init__(self):
-        self.dynamics = None
-
-    def set(self, dynamics) -> None:
-        self.dynamics = dynamics

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 from pydrake.systems.framework import BasicVector, LeafSystem
 
-from ..dynamics import declare_dynamics_workspace
+from ..dynamics import declare_closed_form_dynamics, declare_dynamics_workspace
 
 
 class ReducedPlant(LeafSystem):
@@ -21,6 +21,11 @@ class ReducedPlant(LeafSystem):
     The model's inertial parameters are a numeric parameter of this system (``inertial``,
     :func:`~drake_rbfn.mechanism.inertial_parameters` layout, default the model's), and each
     Context has its own plant context in a cache entry, so contexts never share model state.
+
+    Fast path: a model with a closed form of its dynamics (the five-bar's,
+    :meth:`~drake_rbfn.fivebar.FiveBar.closed_form_dynamics`) is evaluated through it where
+    it reproduces the general dynamics for the Context's parameters (a cache entry per
+    Context), else through the plant.
 
     .. pydrake_system::
 
@@ -46,6 +51,9 @@ class ReducedPlant(LeafSystem):
         self.inertial_parameter_index, self._workspace = declare_dynamics_workspace(
             self, bar.dynamics
         )
+        self._closed_form = declare_closed_form_dynamics(
+            self, bar, self.inertial_parameter_index
+        )
         n = bar.num_positions
         na = len(bar.active_q_index)
         self._n, self._na = n, na
@@ -65,6 +73,10 @@ class ReducedPlant(LeafSystem):
             prerequisites_of_calc={self.xc_ticket()},
         )
 
+    def uses_closed_form(self, context) -> bool:
+        """Whether ``context``'s model is evaluated in closed form (else through the plant)."""
+        return self._closed_form(context) is not None
+
     def set_active_state(self, context, q_a, v_a) -> None:
         """Set (q_a, v_a) in this system's ``context``."""
         context.SetContinuousState(np.concatenate([q_a, v_a]))
@@ -72,9 +84,14 @@ class ReducedPlant(LeafSystem):
     def _calc_state(self, context, output):
         x = context.get_continuous_state_vector().CopyToVector()
         q_a, v_a = x[: self._na], x[self._na :]
-        ws = self._workspace(context)
-        q_O = self._dyn.set_positions(q_a, ws=ws)  # one kinematics solve, cached for psi below
-        v_O = self._dyn.psi(q_a, ws=ws) @ v_a
+        closed = self._closed_form(context)
+        if closed is not None:
+            q_O = self._dyn.full_positions(q_a)
+            v_O = closed.plant_psi(closed.passive_jacobian(q_a)[1]) @ v_a
+        else:
+            ws = self._workspace(context)
+            q_O = self._dyn.set_positions(q_a, ws=ws)  # one kinematics solve, cached for psi
+            v_O = self._dyn.psi(q_a, ws=ws) @ v_a
         output.SetFromVector(np.concatenate([q_O, v_O]))
 
     def DoCalcTimeDerivatives(self, context, derivatives):
@@ -82,5 +99,9 @@ class ReducedPlant(LeafSystem):
         q_a, v_a = x[: self._na], x[self._na :]
         u = self._u.Eval(context) if self._u.HasValue(context) else np.zeros(self._u.size())
         f = self._f.Eval(context) if self._f.HasValue(context) else None
-        vdot = self._dyn.forward_dynamics(q_a, v_a, u, f, ws=self._workspace(context))
+        closed = self._closed_form(context)
+        if closed is not None:
+            vdot, _ = closed.forward_dynamics(q_a, v_a, u, f)
+        else:
+            vdot = self._dyn.forward_dynamics(q_a, v_a, u, f, ws=self._workspace(context))
         derivatives.get_mutable_vector().SetFromVector(np.concatenate([v_a, vdot]))
