@@ -536,6 +536,22 @@ class RbfnBank(LeafSystem):
         self._minus_rate = -np.concatenate(
             [np.repeat(self._g1, M), np.repeat(g2, d * L), np.repeat(g3, L)]
         )
+        # Hot-path constants (the callbacks run thousands of times per simulated second on
+        # arrays of a few dozen entries, where each numpy call costs about a microsecond).
+        self._scale_col = np.asarray(self._scales, dtype=float)[:, None]  # (d, 1)
+        self._scaled = any(scale != 1.0 for scale in self._scales)
+        self._neg_g1 = -self._g1[:, None]  # gradient law: -G per joint, broadcast shapes
+        self._neg_g2 = -self._g2[:, None, None]
+        self._neg_g3 = -self._g3[:, None]
+        self._box_bounds = self._segment_bounds()
+        # The paper-form activations on the flat state: for each centre coordinate c[i, j, k]
+        # (flat, C order), the index of x_ik in the inputs stacked as (d, Na) and flattened;
+        # for each weight, its joint; and where the Gaussian units' weights are in W (flat).
+        ijk = np.indices((na, L, d)).reshape(3, -1)
+        self._input_of_c = ijk[2] * na + ijk[0]
+        self._joint_of_w = self._joint_of_entry[: na * M]
+        self._scale_flat = np.repeat(np.asarray(self._scales, dtype=float), na)
+        self._gauss_of_w = (np.arange(na)[:, None] * M + np.arange(L)).ravel()
 
         self._signal_ports = {
             name: self.DeclareVectorInputPort(name, self._na) for name in config.signals()
@@ -631,35 +647,70 @@ class RbfnBank(LeafSystem):
             f"({int(np.count_nonzero(bad))} non-positive)"
         )
 
-    def _x(self, context) -> list[np.ndarray]:
-        """The networks' input, one (Na,) array per dimension (normalised)."""
-        columns = []
-        for port, scale in zip(self._inputs, self._scales, strict=True):
-            value = port.Eval(context)
-            columns.append(value if scale == 1.0 else value / scale)
-        return columns
+    def _diff(self, context, c) -> np.ndarray:
+        """``x_i - c_ij`` (Na, L, d): the networks' (normalised) inputs minus the centres."""
+        X = np.array([port.Eval(context) for port in self._inputs])  # (d, Na)
+        if self._scaled:
+            X /= self._scale_col  # x = signal / scale, row by row (a scale of 1 is exact)
+        return X.T[:, None, :] - c
 
-    def _activations(self, context, c, sigma) -> np.ndarray:
-        # activations() without building x (hot path); the same operations in the same order.
-        acc = None
-        for k, xk in enumerate(self._x(context)):
-            dk = xk[:, None] - c[..., k]
-            dk *= dk
-            if acc is None:
-                acc = dk
-            else:
-                acc += dk
+    def _squared_distances(self, sq: np.ndarray) -> np.ndarray:
+        """``||x_i - c_ij||^2`` (Na, L) from the squared differences (Na, L, d).
+
+        Summed input by input in order (what np.sum does over so short an axis); for d = 1 a
+        view of ``sq``.
+        """
+        acc = sq[..., 0]
+        for k in range(1, self._d):
+            acc = acc + sq[..., k]
+        return acc
+
+    def _with_bias_of(self, R: np.ndarray) -> np.ndarray:
+        """``R`` (Na, L), with the bias unit's constant 1 as a last column when configured."""
+        if not self._bias:
+            return R
+        out = np.empty((self._na, self._M))
+        out[:, : self._L] = R
+        out[:, self._L] = 1.0
+        return out
+
+    def _check_sigma(self, context, x) -> None:
+        """Raise if a variance in the state vector ``x`` is not > 0 (or NaN)."""
+        sigma = x[self._offsets[1]:]
+        if not sigma.min() > 0:  # also catches NaN
+            self._raise_bad_sigma(context, sigma.reshape(self._na, self._L))
+
+    def _activations(self, context, x) -> np.ndarray:
+        """Activations (Na M,), flat like W (bias unit's 1 last per joint), of the state ``x``.
+
+        Eq (21) as ``exp(d2 / (-2 s^2))``, on flat arrays (fewer numpy calls than the (Na, L, d)
+        shapes; the same arithmetic, input by input, as :func:`activations` up to round-off).
+        """
+        nw, nc = self._offsets
+        X = np.array([port.Eval(context) for port in self._inputs]).ravel()  # x_ik at k Na + i
+        if self._scaled:
+            X /= self._scale_flat  # x = signal / scale (a scale of 1 is exact)
+        sq = X[self._input_of_c] - x[nw:nc]  # x_ik - c_ijk, flat like c
+        sq *= sq
+        d = self._d
+        acc = sq[0::d]  # ||x_i - c_ij||^2, summed input by input in order (Na L,)
+        for k in range(1, d):
+            acc = acc + sq[k::d]
+        sigma = x[nc:]
         acc /= sigma * sigma * -2.0
-        return np.exp(acc, out=acc)
-
-    def _with_bias(self, R: np.ndarray) -> np.ndarray:
-        return np.concatenate([R, np.ones((self._na, 1))], axis=1) if self._bias else R
+        R = np.exp(acc, out=acc)  # acc is this call's own temporary
+        if not self._bias:
+            return R
+        with_bias = np.ones(nw)
+        with_bias[self._gauss_of_w] = R
+        return with_bias
 
     def _calc_y(self, context, y):
-        W, c, sigma = self._parameters(context)
-        R = self._with_bias(self._activations(context, c, sigma))
-        R *= W
-        out = R.sum(axis=1)
+        x = context.get_continuous_state_vector().CopyToVector()
+        self._check_sigma(context, x)
+        R = self._activations(context, x)
+        R *= x[: R.size]  # w_ij R_ij
+        out = R.reshape(self._na, self._M).sum(axis=1)
         if self._robust:
             k, phi = self._config.robust_gain, self._config.robust_width
             out -= k * np.clip(self._r.Eval(context) / phi, -1.0, 1.0)
@@ -667,51 +718,131 @@ class RbfnBank(LeafSystem):
 
     def DoCalcTimeDerivatives(self, context, derivatives):
         x = context.get_continuous_state_vector().CopyToVector()
-        W, c, sigma = self._split(context, x)
-        r = self._r.Eval(context)
         if self._gradient:
-            out = self._gradient_law(context, W, c, sigma, r)
+            W, c, sigma = self._split(context, x)
+            out = self._gradient_law(context, W, c, sigma, self._r.Eval(context))
         else:
-            R = self._with_bias(self._activations(context, c, sigma))
+            self._check_sigma(context, x)
+            r = self._r.Eval(context)
+            R = self._activations(context, x)
             # (30)-(32) leakage: -G |r_i| times each entry (W, c, sigma), in one product
             out = self._minus_rate * np.abs(r)[self._joint_of_entry]
             out *= x
             # (30): the weights also get -G1 R r_i
-            R *= (self._g1 * r)[:, None]
-            out[: R.size] -= R.ravel()
+            R *= (self._g1 * r)[self._joint_of_w]
+            out[: R.size] -= R
         if self._project:
-            out = self._projected(W, c, sigma, out)
+            self._project_in_place(x, out)
         derivatives.get_mutable_vector().SetFromVector(out)
 
     def _gradient_law(self, context, W, c, sigma, r) -> np.ndarray:
-        cfg = self._config
-        X = np.stack(self._x(context), axis=-1)  # (Na, d)
-        R, dR_dc, dR_ds = activation_gradients(X, c, sigma)
-        # weights only: the ideal weights are those of the fixed c, sigma (c~ = sigma~ = 0),
-        # so the Taylor terms vanish and the regressor is R itself
-        psi = self._with_bias(R - np.sum(dR_dc * c, axis=-1) - dR_ds * sigma if self._tune else R)
-        abs_r = np.abs(r)[:, None]
-        dW = -self._g1[:, None] * (psi * r[:, None] + cfg.leakage_weights * abs_r * W)
-        if self._tune:
-            wr = W[:, : self._L] * r[:, None]  # w_ij r_i, Gaussian units only
-            dc = -self._g2[:, None, None] * (
-                wr[..., None] * dR_dc + cfg.leakage_centres * abs_r[..., None] * (c - self._c0)
-            )
-            ds = -self._g3[:, None] * (wr * dR_ds + cfg.leakage_sigmas * abs_r * (sigma - self._s0))
-        else:
-            dc, ds = np.zeros_like(c), np.zeros_like(sigma)
-        return np.concatenate([dW.ravel(), dc.ravel(), ds.ravel()])
+        """The gradient law's derivatives (the state's layout), activation_gradients() inlined.
 
-    def _projected(self, W, c, sigma, out) -> np.ndarray:
+        The same operations in the same order as :func:`activation_gradients` and the laws of
+        the module docstring, written into one output array with fewer temporaries.
+        """
+        cfg = self._config
+        na, L, M = self._na, self._L, self._M
+        nw, nc = self._offsets
+        diff = self._diff(context, c)  # (Na, L, d)
+        d2 = self._squared_distances(diff * diff)
+        inv_s2 = 1.0 / (sigma * sigma)
+        R = np.exp(-0.5 * d2 * inv_s2)
+        rc = r[:, None]
+        abs_r = np.abs(rc)
+        out = np.empty(self.state_size())
+        if self._tune:
+            dR_dc = (R * inv_s2)[..., None] * diff
+            dR_ds = R * d2 * inv_s2 / sigma
+            psi = R - np.sum(dR_dc * c, axis=-1) - dR_ds * sigma  # Psi, the Taylor regressor
+        else:
+            # weights only: the ideal weights are those of the fixed c, sigma (c~ = sigma~ = 0),
+            # so the Taylor terms vanish and the regressor is R itself
+            psi = R
+        # dW = -G_W (Psi r + kappa_W |r| W)
+        t = self._with_bias_of(psi) * rc
+        t += cfg.leakage_weights * abs_r * W
+        np.multiply(self._neg_g1, t, out=out[:nw].reshape(na, M))
+        if self._tune:
+            wr = W[:, :L] * rc  # w_ij r_i, Gaussian units only
+            # dc = -G_c (w r dR/dc + kappa_c |r| (c - c0))
+            t = wr[..., None] * dR_dc
+            t += cfg.leakage_centres * abs_r[..., None] * (c - self._c0)
+            np.multiply(self._neg_g2, t, out=out[nw:nc].reshape(c.shape))
+            # dsigma = -G_s (w r dR/dsigma + kappa_s |r| (sigma - sigma0))
+            t = wr * dR_ds
+            t += cfg.leakage_sigmas * abs_r * (sigma - self._s0)
+            np.multiply(self._neg_g3, t, out=out[nc:].reshape(sigma.shape))
+        else:
+            out[nw:] = 0.0
+        return out
+
+    def _segment_bounds(self):
+        """Per entry of the state after W (c, then sigma): where the box projection's upper and
+        lower boundary layers start and their width, or None without a finite box bound.
+
+        An entry without an upper (lower) bound gets ``+inf`` (``-inf``) and width 1, so its
+        ramp argument is ``-inf`` and its update is multiplied by exactly 1.
+        """
         cfg, layer = self._config, self._config.projection_layer
-        dW, dc, ds = (a.copy() for a in unpack(out, self._na, self._L, self._d, self._bias))
-        if math.isfinite(cfg.weight_bound):
-            dW = project_ball(W, dW, cfg.weight_bound, layer * cfg.weight_bound)
+        na, L, d = self._na, self._L, self._d
+        parts = []  # (count, upper start, lower start, width) for c and sigma
         if math.isfinite(cfg.centre_bound):
             b = cfg.centre_bound
-            dc = project_box(c, dc, -b, b, layer * b)
+            width = layer * b
+            parts.append((na * L * d, b - width, -b + width, width))
+        else:
+            parts.append((na * L * d, math.inf, -math.inf, 1.0))
         if math.isfinite(cfg.sigma_max) or cfg.sigma_min > 0:
             lo = cfg.sigma_min if cfg.sigma_min > 0 else -math.inf
             span = cfg.sigma_max - cfg.sigma_min if math.isfinite(cfg.sigma_max) else cfg.sigma_min
-            ds = project_box(sigma, ds, lo, cfg.sigma_max, layer * span)
-        return np.concatenate([dW.ravel(), dc.ravel(), ds.ravel()])
+            width = layer * span
+            parts.append((na * L, cfg.sigma_max - width, lo + width, width))
+        else:
+            parts.append((na * L, math.inf, -math.inf, 1.0))
+        if all(math.isinf(upper) and math.isinf(lower) for _, upper, lower, _ in parts):
+            return None
+        upper, lower, width = (
+            np.concatenate([np.full(n, part[k]) for n, *part in parts]) for k in range(3)
+        )
+        return upper, lower, width
+
+    @staticmethod
+    def _one_minus_ramp(s: np.ndarray) -> np.ndarray:
+        """``1 - _ramp(s)``, ``s`` overwritten."""
+        np.clip(s, 0.0, 1.0, out=s)
+        return 1.0 - s * s * (3.0 - 2.0 * s)
+
+    def _project_in_place(self, x, out) -> None:
+        """:func:`project_ball` on the weights, :func:`project_box` on c and sigma, in ``out``.
+
+        The same arithmetic, skipped where it cannot change the update: a joint whose weights
+        are inside the ball's layer or move inward, the box while no parameter is in a layer,
+        and the centres and widths when they do not adapt (zero update).
+        """
+        cfg = self._config
+        nw = self._offsets[0]
+        if math.isfinite(cfg.weight_bound):
+            width = cfg.projection_layer * cfg.weight_bound
+            inner = cfg.weight_bound - width
+            W = x[:nw].reshape(self._na, self._M)
+            dW = out[:nw].reshape(self._na, self._M)
+            norm2 = np.sum(W * W, axis=-1).tolist()
+            radial = np.sum(W * dW, axis=-1).tolist()
+            for i in range(self._na):  # Na scalars: plain floats are cheaper than arrays
+                if radial[i] > 0:
+                    s = (math.sqrt(norm2[i]) - inner) / width
+                    if s > 0:
+                        s = min(s, 1.0)
+                        lam = s * s * (3.0 - 2.0 * s)
+                        dW[i] -= lam * radial[i] / norm2[i] * W[i]
+        if self._box_bounds is None or not self._tune:
+            return
+        upper, lower, width = self._box_bounds
+        theta, dtheta = x[nw:], out[nw:]  # c and sigma, flat
+        s = (theta - upper) / width
+        if s.max() > 0:  # some parameter in an upper layer
+            np.multiply(dtheta, self._one_minus_ramp(s), out=dtheta, where=dtheta > 0)
+        s = (lower - theta) / width
+        if s.max() > 0:  # some parameter in a lower layer
+            np.multiply(dtheta, self._one_minus_ramp(s), out=dtheta, where=dtheta < 0)
