@@ -21,6 +21,7 @@ from drake_rbfn.systems.rbfn_bank import (
     RbfnInput,
     activation_gradients,
     activations,
+    network_inputs,
     output,
     project_ball,
     project_box,
@@ -256,10 +257,11 @@ def test_weight_law_drives_output_against_r():
     assert dy[0] < 0 < dy[1]
 
 
+@pytest.mark.parametrize("law", LAWS)
 @pytest.mark.parametrize("bad", [0.0, -0.01, float("nan")])
 @pytest.mark.parametrize("port", ["derivatives", "y"])
-def test_nonpositive_sigma_raises(bad, port):
-    bank = RbfnBank(make_config(), NA)
+def test_nonpositive_sigma_raises(bad, port, law):
+    bank = RbfnBank(make_config(law=law), NA)
     context = bank.CreateDefaultContext()
     W, c, sigma = bank.unpack(bank.initial_state())
     sigma[1, 7] = bad
@@ -901,3 +903,114 @@ def test_tuned_scenarios_build_with_their_inputs(name):
     bank = build_diagram(s).systems["rbfn_bank"]
     names = [bank.get_input_port(k).get_name() for k in range(bank.num_input_ports())]
     assert names == ["v_d", "a_d", "r"] and not bank.tunes_centres_and_sigmas
+
+
+# --- the hot paths against the reference formulas ----------------------------------------------
+
+
+def reference_bank(config, tune, state, signals, r):
+    """y and the derivatives (W, c, sigma) of the bank as first written, on (Na, L, d) arrays
+    with the module's functions: the reference for the bank's flat, fused hot paths."""
+    na = len(r)
+    L, d, bias = config.num_units, config.input_dim, config.bias_unit
+    W, c, sigma = unpack(state, na, L, d, bias)
+    c0 = np.broadcast_to(config.initial_centres_array(), c.shape)
+    s0 = np.full(sigma.shape, config.initial_sigma)
+    x = network_inputs(config, signals)  # (Na, d)
+    g1, g2, g3 = (np.asarray(getattr(config, f"learning_rate_{n}"), dtype=float)
+                  for n in ("weights", "centres", "sigmas"))
+    r = np.asarray(r, dtype=float)
+    abs_r = np.abs(r)
+
+    def with_bias(a):
+        return np.concatenate([a, np.ones((na, 1))], axis=1) if bias else a
+
+    R = with_bias(np.exp(np.sum((x[:, None, :] - c) ** 2, axis=-1) / (sigma * sigma * -2.0)))
+    y = np.sum(W * R, axis=1)
+    if config.robust_gain > 0:
+        y = y - config.robust_gain * np.clip(r / config.robust_width, -1.0, 1.0)
+    if config.law == "paper":  # eq (30)-(32)
+        dW = (-g1 * abs_r)[:, None] * W - R * (g1 * r)[:, None]
+        dc = (-g2 * abs_r)[:, None, None] * c if tune else np.zeros_like(c)
+        ds = (-g3 * abs_r)[:, None] * sigma if tune else np.zeros_like(sigma)
+    else:
+        _, dR_dc, dR_ds = activation_gradients(x, c, sigma)
+        psi = with_bias(taylor_regressor(x, c, sigma) if tune else activations(x, c, sigma))
+        dW = -g1[:, None] * (psi * r[:, None] + config.leakage_weights * abs_r[:, None] * W)
+        wr = W[:, :L] * r[:, None]
+        dc = -g2[:, None, None] * (wr[..., None] * dR_dc + config.leakage_centres
+                                   * abs_r[:, None, None] * (c - c0))
+        ds = -g3[:, None] * (wr * dR_ds + config.leakage_sigmas * abs_r[:, None] * (sigma - s0))
+        if not tune:
+            dc, ds = np.zeros_like(c), np.zeros_like(sigma)
+    layer = config.projection_layer
+    if math.isfinite(config.weight_bound):
+        dW = project_ball(W, dW, config.weight_bound, layer * config.weight_bound)
+    if tune and math.isfinite(config.centre_bound):
+        b = config.centre_bound
+        dc = project_box(c, dc, -b, b, layer * b)
+    if tune and (math.isfinite(config.sigma_max) or config.sigma_min > 0):
+        lo = config.sigma_min if config.sigma_min > 0 else -math.inf
+        span = (config.sigma_max - config.sigma_min if math.isfinite(config.sigma_max)
+                else config.sigma_min)
+        ds = project_box(sigma, ds, lo, config.sigma_max, layer * span)
+    return y, np.concatenate([dW.ravel(), dc.ravel(), ds.ravel()])
+
+
+HOT_INPUTS = {  # (inputs, grid): d = 1, the paper's 2, and 3 sharing a port, with scales
+    "d1": ([RbfnInput(signal="v_d", scale=2.0)], [-1.0, -0.5, 0.0, 0.5, 1.0]),
+    "paper": (None, PAPER_GRID),
+    "d3": ([RbfnInput(signal="e", scale=0.5), RbfnInput(signal="q"),
+            RbfnInput(signal="e", scale=1.5)], [-1.0, 0.0, 1.0]),
+}
+HOT_BOUNDS = {
+    "none": {},
+    "all": BOUNDS,
+    "lower": dict(sigma_min=0.1, centre_bound=1.2, initial_sigma=0.141),
+    "upper": dict(sigma_max=0.5, weight_bound=3.0, initial_sigma=0.141),
+}
+
+
+@pytest.mark.parametrize("law", LAWS)
+@pytest.mark.parametrize("tune", [True, False], ids=["full", "weights_only"])
+@pytest.mark.parametrize("bias", [False, True], ids=["gaussians", "with_bias"])
+@pytest.mark.parametrize("inputs", list(HOT_INPUTS))
+@pytest.mark.parametrize("bounds", list(HOT_BOUNDS))
+def test_hot_paths_match_the_reference(law, tune, bias, inputs, bounds, rng):
+    # Random states on, inside and beyond the bounds (and in their boundary layers), random
+    # inputs and r, evaluated again and again on one context: y and the derivatives equal the
+    # reference to round-off, and follow every change of the state and inputs.
+    entries, grid = HOT_INPUTS[inputs]
+    na = 3 if inputs == "d3" else NA
+    units = len(grid) ** (len(entries) if entries else 2)
+    extra = dict(GRADIENT) if law == "gradient" else {"law": law}
+    rates = dict(learning_rate_weights=list(rng.uniform(0.5, 5.0, na)),
+                 learning_rate_centres=list(rng.uniform(0.5, 5.0, na)),
+                 learning_rate_sigmas=list(rng.uniform(0.5, 5.0, na)))
+    config = RbfnConfig(num_units=units, centre_grid=grid, bias_unit=bias, robust_gain=0.3,
+                        **({"inputs": entries} if entries else {}), **rates, **extra,
+                        **HOT_BOUNDS[bounds])
+    bank = RbfnBank(config, na, tune_centres_and_sigmas=tune)
+    context = bank.CreateDefaultContext()
+    M, d = config.num_weights, config.input_dim
+    ports = config.signals()
+    for _ in range(20):
+        W = rng.normal(size=(na, M))  # rows inside, in the layer of and on the ball of 3
+        W *= rng.choice([1.0, 2.8, 2.95, 3.0, 3.1], size=(na, 1)) / np.linalg.norm(W, axis=1)[
+            :, None]
+        c = rng.choice([-1.5, -1.2, -1.15, -0.3, 0.0, 0.7, 1.1, 1.2, 1.3], size=(na, units, d))
+        c += rng.uniform(-0.02, 0.02, size=c.shape)
+        sigma = rng.choice([0.05, 0.1, 0.12, 0.3, 0.45, 0.5, 0.7], size=(na, units))
+        state = bank.pack(W, c, sigma)
+        context.SetContinuousState(state)
+        signals = {name: rng.uniform(-2.0, 2.0, na) for name in ports}
+        r = rng.choice([-3.0, -0.2, 0.0, 0.004, 1.5], size=na)
+        for name in ports:
+            bank.GetInputPort(name).FixValue(context, signals[name])
+        bank.GetInputPort("r").FixValue(context, r)
+        y = bank.GetOutputPort("y").Eval(context).copy()
+        derivatives = bank.EvalTimeDerivatives(context).CopyToVector()
+        want_y, want_derivatives = reference_bank(config, tune, state, signals, r)
+        np.testing.assert_allclose(y, want_y, rtol=1e-14, atol=1e-14)
+        scale = np.abs(want_derivatives).max()
+        np.testing.assert_allclose(derivatives, want_derivatives, rtol=1e-14, atol=1e-14 * scale)

@@ -540,9 +540,6 @@ class RbfnBank(LeafSystem):
         # arrays of a few dozen entries, where each numpy call costs about a microsecond).
         self._scale_col = np.asarray(self._scales, dtype=float)[:, None]  # (d, 1)
         self._scaled = any(scale != 1.0 for scale in self._scales)
-        self._neg_g1 = -self._g1[:, None]  # gradient law: -G per joint, broadcast shapes
-        self._neg_g2 = -self._g2[:, None, None]
-        self._neg_g3 = -self._g3[:, None]
         self._box_bounds = self._segment_bounds()
         # The paper-form activations on the flat state: for each centre coordinate c[i, j, k]
         # (flat, C order), the index of x_ik in the inputs stacked as (d, Na) and flattened;
@@ -552,6 +549,14 @@ class RbfnBank(LeafSystem):
         self._joint_of_w = self._joint_of_entry[: na * M]
         self._scale_flat = np.repeat(np.asarray(self._scales, dtype=float), na)
         self._gauss_of_w = (np.arange(na)[:, None] * M + np.arange(L)).ravel()
+        # the gradient law on the flat state: per centre coordinate its unit (Na L) and joint,
+        # per unit its joint, and minus each parameter's learning rate
+        self._unit_of_c = np.arange(na * L * d) // d
+        self._joint_of_c = np.repeat(per_joint, L * d)
+        self._joint_of_unit = np.repeat(per_joint, L)
+        self._neg_g1_w = -np.repeat(self._g1, M)
+        self._neg_g2_c = -np.repeat(self._g2, L * d)
+        self._neg_g3_u = -np.repeat(self._g3, L)
 
         self._signal_ports = {
             name: self.DeclareVectorInputPort(name, self._na) for name in config.signals()
@@ -560,6 +565,7 @@ class RbfnBank(LeafSystem):
         self._r = self.DeclareVectorInputPort("r", self._na)
         x0 = self.initial_state()
         self._W0, self._c0, self._s0 = (a.copy() for a in self.unpack(x0))
+        self._c0_flat, self._s0_flat = self._c0.ravel(), self._s0.ravel()
         state_index = self.DeclareContinuousState(BasicVector(x0))
         tickets = {port.ticket() for port in self._signal_ports.values()} | {self.xc_ticket()}
         if self._robust:
@@ -622,21 +628,6 @@ class RbfnBank(LeafSystem):
                 raise ValueError(f"RbfnBank {name} has shape {got}: expected {expected}")
         return np.concatenate([np.ravel(W), np.ravel(c), np.ravel(sigma)]).astype(float)
 
-    def _parameters(self, context) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Views (W, c, sigma) of one copy of the state; raises if a variance is not > 0."""
-        return self._split(context, context.get_continuous_state_vector().CopyToVector())
-
-    def _split(self, context, x) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Views (W, c, sigma) of the state vector ``x``; raises if a variance is not > 0."""
-        # unpack()'s layout, with the offsets computed once (hot path)
-        nw, nc = self._offsets
-        sigma = x[nc:].reshape(self._na, self._L)
-        if not sigma.min() > 0:  # also catches NaN
-            self._raise_bad_sigma(context, sigma)
-        W = x[:nw].reshape(self._na, self._M)
-        c = x[nw:nc].reshape(self._na, self._L, self._d)
-        return W, c, sigma
-
     @staticmethod
     def _raise_bad_sigma(context, sigma: np.ndarray) -> None:
         bad = ~(sigma > 0)
@@ -647,38 +638,28 @@ class RbfnBank(LeafSystem):
             f"({int(np.count_nonzero(bad))} non-positive)"
         )
 
-    def _diff(self, context, c) -> np.ndarray:
-        """``x_i - c_ij`` (Na, L, d): the networks' (normalised) inputs minus the centres."""
-        X = np.array([port.Eval(context) for port in self._inputs])  # (d, Na)
-        if self._scaled:
-            X /= self._scale_col  # x = signal / scale, row by row (a scale of 1 is exact)
-        return X.T[:, None, :] - c
-
-    def _squared_distances(self, sq: np.ndarray) -> np.ndarray:
-        """``||x_i - c_ij||^2`` (Na, L) from the squared differences (Na, L, d).
-
-        Summed input by input in order (what np.sum does over so short an axis); for d = 1 a
-        view of ``sq``.
-        """
-        acc = sq[..., 0]
-        for k in range(1, self._d):
-            acc = acc + sq[..., k]
-        return acc
-
-    def _with_bias_of(self, R: np.ndarray) -> np.ndarray:
-        """``R`` (Na, L), with the bias unit's constant 1 as a last column when configured."""
-        if not self._bias:
-            return R
-        out = np.empty((self._na, self._M))
-        out[:, : self._L] = R
-        out[:, self._L] = 1.0
-        return out
-
     def _check_sigma(self, context, x) -> None:
         """Raise if a variance in the state vector ``x`` is not > 0 (or NaN)."""
         sigma = x[self._offsets[1]:]
         if not sigma.min() > 0:  # also catches NaN
             self._raise_bad_sigma(context, sigma.reshape(self._na, self._L))
+
+    def _input_minus_centres(self, context, x) -> np.ndarray:
+        """``x_ik - c_ijk`` (Na L d,), flat like c: the normalised inputs minus the centres."""
+        X = np.array([port.Eval(context) for port in self._inputs]).ravel()  # x_ik at k Na + i
+        if self._scaled:
+            X /= self._scale_flat  # x = signal / scale (a scale of 1 is exact)
+        nw, nc = self._offsets
+        return X[self._input_of_c] - x[nw:nc]
+
+    def _sum_over_inputs(self, a: np.ndarray) -> np.ndarray:
+        """``sum_k a_ijk`` (Na L,) of ``a`` flat like c, input by input in order (what np.sum
+        does over so short an axis); for d = 1 a view of ``a``."""
+        d = self._d
+        acc = a[0::d]
+        for k in range(1, d):
+            acc = acc + a[k::d]
+        return acc
 
     def _activations(self, context, x) -> np.ndarray:
         """Activations (Na M,), flat like W (bias unit's 1 last per joint), of the state ``x``.
@@ -687,15 +668,9 @@ class RbfnBank(LeafSystem):
         shapes; the same arithmetic, input by input, as :func:`activations` up to round-off).
         """
         nw, nc = self._offsets
-        X = np.array([port.Eval(context) for port in self._inputs]).ravel()  # x_ik at k Na + i
-        if self._scaled:
-            X /= self._scale_flat  # x = signal / scale (a scale of 1 is exact)
-        sq = X[self._input_of_c] - x[nw:nc]  # x_ik - c_ijk, flat like c
+        sq = self._input_minus_centres(context, x)
         sq *= sq
-        d = self._d
-        acc = sq[0::d]  # ||x_i - c_ij||^2, summed input by input in order (Na L,)
-        for k in range(1, d):
-            acc = acc + sq[k::d]
+        acc = self._sum_over_inputs(sq)  # ||x_i - c_ij||^2
         sigma = x[nc:]
         acc /= sigma * sigma * -2.0
         R = np.exp(acc, out=acc)  # acc is this call's own temporary
@@ -719,8 +694,8 @@ class RbfnBank(LeafSystem):
     def DoCalcTimeDerivatives(self, context, derivatives):
         x = context.get_continuous_state_vector().CopyToVector()
         if self._gradient:
-            W, c, sigma = self._split(context, x)
-            out = self._gradient_law(context, W, c, sigma, self._r.Eval(context))
+            self._check_sigma(context, x)
+            out = self._gradient_law(context, x, self._r.Eval(context))
         else:
             self._check_sigma(context, x)
             r = self._r.Eval(context)
@@ -735,46 +710,51 @@ class RbfnBank(LeafSystem):
             self._project_in_place(x, out)
         derivatives.get_mutable_vector().SetFromVector(out)
 
-    def _gradient_law(self, context, W, c, sigma, r) -> np.ndarray:
-        """The gradient law's derivatives (the state's layout), activation_gradients() inlined.
+    def _gradient_law(self, context, x, r) -> np.ndarray:
+        """The gradient law's derivatives of the state ``x`` (its flat layout).
 
-        The same operations in the same order as :func:`activation_gradients` and the laws of
-        the module docstring, written into one output array with fewer temporaries.
+        :func:`activation_gradients` and the laws of the module docstring inlined on flat
+        arrays, the same operations in the same order, into one output array.
         """
         cfg = self._config
-        na, L, M = self._na, self._L, self._M
         nw, nc = self._offsets
-        diff = self._diff(context, c)  # (Na, L, d)
-        d2 = self._squared_distances(diff * diff)
+        W, c, sigma = x[:nw], x[nw:nc], x[nc:]
+        diff = self._input_minus_centres(context, x)  # x - c, flat like c
+        d2 = self._sum_over_inputs(diff * diff)
         inv_s2 = 1.0 / (sigma * sigma)
         R = np.exp(-0.5 * d2 * inv_s2)
-        rc = r[:, None]
-        abs_r = np.abs(rc)
-        out = np.empty(self.state_size())
+        abs_r = np.abs(r)
+        out = np.empty(x.size)
         if self._tune:
-            dR_dc = (R * inv_s2)[..., None] * diff
+            dR_dc = (R * inv_s2)[self._unit_of_c] * diff
             dR_ds = R * d2 * inv_s2 / sigma
-            psi = R - np.sum(dR_dc * c, axis=-1) - dR_ds * sigma  # Psi, the Taylor regressor
+            # Psi = R - R'_c c - R'_s sigma, the Taylor-corrected regressor
+            psi = R - self._sum_over_inputs(dR_dc * c) - dR_ds * sigma
         else:
             # weights only: the ideal weights are those of the fixed c, sigma (c~ = sigma~ = 0),
             # so the Taylor terms vanish and the regressor is R itself
             psi = R
-        # dW = -G_W (Psi r + kappa_W |r| W)
-        t = self._with_bias_of(psi) * rc
-        t += cfg.leakage_weights * abs_r * W
-        np.multiply(self._neg_g1, t, out=out[:nw].reshape(na, M))
-        if self._tune:
-            wr = W[:, :L] * rc  # w_ij r_i, Gaussian units only
-            # dc = -G_c (w r dR/dc + kappa_c |r| (c - c0))
-            t = wr[..., None] * dR_dc
-            t += cfg.leakage_centres * abs_r[..., None] * (c - self._c0)
-            np.multiply(self._neg_g2, t, out=out[nw:nc].reshape(c.shape))
-            # dsigma = -G_s (w r dR/dsigma + kappa_s |r| (sigma - sigma0))
-            t = wr * dR_ds
-            t += cfg.leakage_sigmas * abs_r * (sigma - self._s0)
-            np.multiply(self._neg_g3, t, out=out[nc:].reshape(sigma.shape))
+        if self._bias:
+            psi_w = np.ones(nw)
+            psi_w[self._gauss_of_w] = psi
         else:
+            psi_w = psi
+        # dW = -G_W (Psi r + kappa_W |r| W)
+        t = psi_w * r[self._joint_of_w]
+        t += (cfg.leakage_weights * abs_r)[self._joint_of_w] * W
+        np.multiply(self._neg_g1_w, t, out=out[:nw])
+        if not self._tune:
             out[nw:] = 0.0
+            return out
+        wr = (W[self._gauss_of_w] if self._bias else W) * r[self._joint_of_unit]  # w_ij r_i
+        # dc = -G_c (w r dR/dc + kappa_c |r| (c - c0))
+        t = wr[self._unit_of_c] * dR_dc
+        t += (cfg.leakage_centres * abs_r)[self._joint_of_c] * (c - self._c0_flat)
+        np.multiply(self._neg_g2_c, t, out=out[nw:nc])
+        # dsigma = -G_s (w r dR/dsigma + kappa_s |r| (sigma - sigma0))
+        t = wr * dR_ds
+        t += (cfg.leakage_sigmas * abs_r)[self._joint_of_unit] * (sigma - self._s0_flat)
+        np.multiply(self._neg_g3_u, t, out=out[nc:])
         return out
 
     def _segment_bounds(self):
@@ -817,8 +797,9 @@ class RbfnBank(LeafSystem):
         """:func:`project_ball` on the weights, :func:`project_box` on c and sigma, in ``out``.
 
         The same arithmetic, skipped where it cannot change the update: a joint whose weights
-        are inside the ball's layer or move inward, the box while no parameter is in a layer,
-        and the centres and widths when they do not adapt (zero update).
+        are inside the ball's boundary layer, the box while no parameter is in a layer (a NaN
+        parameter counts as in one), and the centres and widths when they do not adapt (zero
+        update).
         """
         cfg = self._config
         nw = self._offsets[0]
@@ -827,22 +808,23 @@ class RbfnBank(LeafSystem):
             inner = cfg.weight_bound - width
             W = x[:nw].reshape(self._na, self._M)
             dW = out[:nw].reshape(self._na, self._M)
-            norm2 = np.sum(W * W, axis=-1).tolist()
-            radial = np.sum(W * dW, axis=-1).tolist()
-            for i in range(self._na):  # Na scalars: plain floats are cheaper than arrays
-                if radial[i] > 0:
-                    s = (math.sqrt(norm2[i]) - inner) / width
-                    if s > 0:
-                        s = min(s, 1.0)
-                        lam = s * s * (3.0 - 2.0 * s)
-                        dW[i] -= lam * radial[i] / norm2[i] * W[i]
+            for i, norm2 in enumerate(np.sum(W * W, axis=-1).tolist()):
+                # Na scalars: plain floats are cheaper than arrays (the same IEEE arithmetic)
+                if math.sqrt(norm2) <= inner:
+                    continue  # inside the layer: lam = 0
+                radial = float(np.sum(W[i] * dW[i]))
+                if not radial > 0:
+                    continue  # moving inward: lam = 0
+                s = min(max((math.sqrt(norm2) - inner) / width, 0.0), 1.0)
+                lam = s * s * (3.0 - 2.0 * s)
+                dW[i] -= lam * radial / (norm2 if norm2 > 0 else 1.0) * W[i]
         if self._box_bounds is None or not self._tune:
             return
         upper, lower, width = self._box_bounds
         theta, dtheta = x[nw:], out[nw:]  # c and sigma, flat
-        s = (theta - upper) / width
-        if s.max() > 0:  # some parameter in an upper layer
+        if not (theta - upper).max() <= 0:  # some parameter in an upper layer
+            s = (theta - upper) / width
             np.multiply(dtheta, self._one_minus_ramp(s), out=dtheta, where=dtheta > 0)
-        s = (lower - theta) / width
-        if s.max() > 0:  # some parameter in a lower layer
+        if not (lower - theta).max() <= 0:  # some parameter in a lower layer
+            s = (lower - theta) / width
             np.multiply(dtheta, self._one_minus_ramp(s), out=dtheta, where=dtheta < 0)
