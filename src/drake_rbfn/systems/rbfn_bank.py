@@ -538,7 +538,6 @@ class RbfnBank(LeafSystem):
         )
         # Hot-path constants (the callbacks run thousands of times per simulated second on
         # arrays of a few dozen entries, where each numpy call costs about a microsecond).
-        self._scale_col = np.asarray(self._scales, dtype=float)[:, None]  # (d, 1)
         self._scaled = any(scale != 1.0 for scale in self._scales)
         self._box_bounds = self._segment_bounds()
         # The paper-form activations on the flat state: for each centre coordinate c[i, j, k]
