@@ -536,6 +536,26 @@ class RbfnBank(LeafSystem):
         self._minus_rate = -np.concatenate(
             [np.repeat(self._g1, M), np.repeat(g2, d * L), np.repeat(g3, L)]
         )
+        # Hot-path constants (the callbacks run thousands of times per simulated second on
+        # arrays of a few dozen entries, where each numpy call costs about a microsecond).
+        self._scaled = any(scale != 1.0 for scale in self._scales)
+        self._box_bounds = self._segment_bounds()
+        # The paper-form activations on the flat state: for each centre coordinate c[i, j, k]
+        # (flat, C order), the index of x_ik in the inputs stacked as (d, Na) and flattened;
+        # for each weight, its joint; and where the Gaussian units' weights are in W (flat).
+        ijk = np.indices((na, L, d)).reshape(3, -1)
+        self._input_of_c = ijk[2] * na + ijk[0]
+        self._joint_of_w = self._joint_of_entry[: na * M]
+        self._scale_flat = np.repeat(np.asarray(self._scales, dtype=float), na)
+        self._gauss_of_w = (np.arange(na)[:, None] * M + np.arange(L)).ravel()
+        # the gradient law on the flat state: per centre coordinate its unit (Na L) and joint,
+        # per unit its joint, and minus each parameter's learning rate
+        self._unit_of_c = np.arange(na * L * d) // d
+        self._joint_of_c = np.repeat(per_joint, L * d)
+        self._joint_of_unit = np.repeat(per_joint, L)
+        self._neg_g1_w = -np.repeat(self._g1, M)
+        self._neg_g2_c = -np.repeat(self._g2, L * d)
+        self._neg_g3_u = -np.repeat(self._g3, L)
 
         self._signal_ports = {
             name: self.DeclareVectorInputPort(name, self._na) for name in config.signals()
@@ -544,6 +564,7 @@ class RbfnBank(LeafSystem):
         self._r = self.DeclareVectorInputPort("r", self._na)
         x0 = self.initial_state()
         self._W0, self._c0, self._s0 = (a.copy() for a in self.unpack(x0))
+        self._c0_flat, self._s0_flat = self._c0.ravel(), self._s0.ravel()
         state_index = self.DeclareContinuousState(BasicVector(x0))
         tickets = {port.ticket() for port in self._signal_ports.values()} | {self.xc_ticket()}
         if self._robust:
@@ -606,21 +627,6 @@ class RbfnBank(LeafSystem):
                 raise ValueError(f"RbfnBank {name} has shape {got}: expected {expected}")
         return np.concatenate([np.ravel(W), np.ravel(c), np.ravel(sigma)]).astype(float)
 
-    def _parameters(self, context) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Views (W, c, sigma) of one copy of the state; raises if a variance is not > 0."""
-        return self._split(context, context.get_continuous_state_vector().CopyToVector())
-
-    def _split(self, context, x) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Views (W, c, sigma) of the state vector ``x``; raises if a variance is not > 0."""
-        # unpack()'s layout, with the offsets computed once (hot path)
-        nw, nc = self._offsets
-        sigma = x[nc:].reshape(self._na, self._L)
-        if not sigma.min() > 0:  # also catches NaN
-            self._raise_bad_sigma(context, sigma)
-        W = x[:nw].reshape(self._na, self._M)
-        c = x[nw:nc].reshape(self._na, self._L, self._d)
-        return W, c, sigma
-
     @staticmethod
     def _raise_bad_sigma(context, sigma: np.ndarray) -> None:
         bad = ~(sigma > 0)
@@ -631,35 +637,54 @@ class RbfnBank(LeafSystem):
             f"({int(np.count_nonzero(bad))} non-positive)"
         )
 
-    def _x(self, context) -> list[np.ndarray]:
-        """The networks' input, one (Na,) array per dimension (normalised)."""
-        columns = []
-        for port, scale in zip(self._inputs, self._scales, strict=True):
-            value = port.Eval(context)
-            columns.append(value if scale == 1.0 else value / scale)
-        return columns
+    def _check_sigma(self, context, x) -> None:
+        """Raise if a variance in the state vector ``x`` is not > 0 (or NaN)."""
+        sigma = x[self._offsets[1]:]
+        if not sigma.min() > 0:  # also catches NaN
+            self._raise_bad_sigma(context, sigma.reshape(self._na, self._L))
 
-    def _activations(self, context, c, sigma) -> np.ndarray:
-        # activations() without building x (hot path); the same operations in the same order.
-        acc = None
-        for k, xk in enumerate(self._x(context)):
-            dk = xk[:, None] - c[..., k]
-            dk *= dk
-            if acc is None:
-                acc = dk
-            else:
-                acc += dk
+    def _input_minus_centres(self, context, x) -> np.ndarray:
+        """``x_ik - c_ijk`` (Na L d,), flat like c: the normalised inputs minus the centres."""
+        X = np.array([port.Eval(context) for port in self._inputs]).ravel()  # x_ik at k Na + i
+        if self._scaled:
+            X /= self._scale_flat  # x = signal / scale (a scale of 1 is exact)
+        nw, nc = self._offsets
+        return X[self._input_of_c] - x[nw:nc]
+
+    def _sum_over_inputs(self, a: np.ndarray) -> np.ndarray:
+        """``sum_k a_ijk`` (Na L,) of ``a`` flat like c, input by input in order (what np.sum
+        does over so short an axis); for d = 1 a view of ``a``."""
+        d = self._d
+        acc = a[0::d]
+        for k in range(1, d):
+            acc = acc + a[k::d]
+        return acc
+
+    def _activations(self, context, x) -> np.ndarray:
+        """Activations (Na M,), flat like W (bias unit's 1 last per joint), of the state ``x``.
+
+        Eq (21) as ``exp(d2 / (-2 s^2))``, on flat arrays (fewer numpy calls than the (Na, L, d)
+        shapes; the same arithmetic, input by input, as :func:`activations` up to round-off).
+        """
+        nw, nc = self._offsets
+        sq = self._input_minus_centres(context, x)
+        sq *= sq
+        acc = self._sum_over_inputs(sq)  # ||x_i - c_ij||^2
+        sigma = x[nc:]
         acc /= sigma * sigma * -2.0
-        return np.exp(acc, out=acc)
-
-    def _with_bias(self, R: np.ndarray) -> np.ndarray:
-        return np.concatenate([R, np.ones((self._na, 1))], axis=1) if self._bias else R
+        R = np.exp(acc, out=acc)  # acc is this call's own temporary
+        if not self._bias:
+            return R
+        with_bias = np.ones(nw)
+        with_bias[self._gauss_of_w] = R
+        return with_bias
 
     def _calc_y(self, context, y):
-        W, c, sigma = self._parameters(context)
-        R = self._with_bias(self._activations(context, c, sigma))
-        R *= W
-        out = R.sum(axis=1)
+        x = context.get_continuous_state_vector().CopyToVector()
+        self._check_sigma(context, x)
+        R = self._activations(context, x)
+        R *= x[: R.size]  # w_ij R_ij
+        out = R.reshape(self._na, self._M).sum(axis=1)
         if self._robust:
             k, phi = self._config.robust_gain, self._config.robust_width
             out -= k * np.clip(self._r.Eval(context) / phi, -1.0, 1.0)
@@ -667,51 +692,138 @@ class RbfnBank(LeafSystem):
 
     def DoCalcTimeDerivatives(self, context, derivatives):
         x = context.get_continuous_state_vector().CopyToVector()
-        W, c, sigma = self._split(context, x)
-        r = self._r.Eval(context)
         if self._gradient:
-            out = self._gradient_law(context, W, c, sigma, r)
+            self._check_sigma(context, x)
+            out = self._gradient_law(context, x, self._r.Eval(context))
         else:
-            R = self._with_bias(self._activations(context, c, sigma))
+            self._check_sigma(context, x)
+            r = self._r.Eval(context)
+            R = self._activations(context, x)
             # (30)-(32) leakage: -G |r_i| times each entry (W, c, sigma), in one product
             out = self._minus_rate * np.abs(r)[self._joint_of_entry]
             out *= x
             # (30): the weights also get -G1 R r_i
-            R *= (self._g1 * r)[:, None]
-            out[: R.size] -= R.ravel()
+            R *= (self._g1 * r)[self._joint_of_w]
+            out[: R.size] -= R
         if self._project:
-            out = self._projected(W, c, sigma, out)
+            self._project_in_place(x, out)
         derivatives.get_mutable_vector().SetFromVector(out)
 
-    def _gradient_law(self, context, W, c, sigma, r) -> np.ndarray:
-        cfg = self._config
-        X = np.stack(self._x(context), axis=-1)  # (Na, d)
-        R, dR_dc, dR_ds = activation_gradients(X, c, sigma)
-        # weights only: the ideal weights are those of the fixed c, sigma (c~ = sigma~ = 0),
-        # so the Taylor terms vanish and the regressor is R itself
-        psi = self._with_bias(R - np.sum(dR_dc * c, axis=-1) - dR_ds * sigma if self._tune else R)
-        abs_r = np.abs(r)[:, None]
-        dW = -self._g1[:, None] * (psi * r[:, None] + cfg.leakage_weights * abs_r * W)
-        if self._tune:
-            wr = W[:, : self._L] * r[:, None]  # w_ij r_i, Gaussian units only
-            dc = -self._g2[:, None, None] * (
-                wr[..., None] * dR_dc + cfg.leakage_centres * abs_r[..., None] * (c - self._c0)
-            )
-            ds = -self._g3[:, None] * (wr * dR_ds + cfg.leakage_sigmas * abs_r * (sigma - self._s0))
-        else:
-            dc, ds = np.zeros_like(c), np.zeros_like(sigma)
-        return np.concatenate([dW.ravel(), dc.ravel(), ds.ravel()])
+    def _gradient_law(self, context, x, r) -> np.ndarray:
+        """The gradient law's derivatives of the state ``x`` (its flat layout).
 
-    def _projected(self, W, c, sigma, out) -> np.ndarray:
+        :func:`activation_gradients` and the laws of the module docstring inlined on flat
+        arrays, the same operations in the same order, into one output array.
+        """
+        cfg = self._config
+        nw, nc = self._offsets
+        W, c, sigma = x[:nw], x[nw:nc], x[nc:]
+        diff = self._input_minus_centres(context, x)  # x - c, flat like c
+        d2 = self._sum_over_inputs(diff * diff)
+        inv_s2 = 1.0 / (sigma * sigma)
+        R = np.exp(-0.5 * d2 * inv_s2)
+        abs_r = np.abs(r)
+        out = np.empty(x.size)
+        if self._tune:
+            dR_dc = (R * inv_s2)[self._unit_of_c] * diff
+            dR_ds = R * d2 * inv_s2 / sigma
+            # Psi = R - R'_c c - R'_s sigma, the Taylor-corrected regressor
+            psi = R - self._sum_over_inputs(dR_dc * c) - dR_ds * sigma
+        else:
+            # weights only: the ideal weights are those of the fixed c, sigma (c~ = sigma~ = 0),
+            # so the Taylor terms vanish and the regressor is R itself
+            psi = R
+        if self._bias:
+            psi_w = np.ones(nw)
+            psi_w[self._gauss_of_w] = psi
+        else:
+            psi_w = psi
+        # dW = -G_W (Psi r + kappa_W |r| W)
+        t = psi_w * r[self._joint_of_w]
+        t += (cfg.leakage_weights * abs_r)[self._joint_of_w] * W
+        np.multiply(self._neg_g1_w, t, out=out[:nw])
+        if not self._tune:
+            out[nw:] = 0.0
+            return out
+        wr = (W[self._gauss_of_w] if self._bias else W) * r[self._joint_of_unit]  # w_ij r_i
+        # dc = -G_c (w r dR/dc + kappa_c |r| (c - c0))
+        t = wr[self._unit_of_c] * dR_dc
+        t += (cfg.leakage_centres * abs_r)[self._joint_of_c] * (c - self._c0_flat)
+        np.multiply(self._neg_g2_c, t, out=out[nw:nc])
+        # dsigma = -G_s (w r dR/dsigma + kappa_s |r| (sigma - sigma0))
+        t = wr * dR_ds
+        t += (cfg.leakage_sigmas * abs_r)[self._joint_of_unit] * (sigma - self._s0_flat)
+        np.multiply(self._neg_g3_u, t, out=out[nc:])
+        return out
+
+    def _segment_bounds(self):
+        """Per entry of the state after W (c, then sigma): where the box projection's upper and
+        lower boundary layers start and their width, or None without a finite box bound.
+
+        An entry without an upper (lower) bound gets ``+inf`` (``-inf``) and width 1, so its
+        ramp argument is ``-inf`` and its update is multiplied by exactly 1.
+        """
         cfg, layer = self._config, self._config.projection_layer
-        dW, dc, ds = (a.copy() for a in unpack(out, self._na, self._L, self._d, self._bias))
-        if math.isfinite(cfg.weight_bound):
-            dW = project_ball(W, dW, cfg.weight_bound, layer * cfg.weight_bound)
+        na, L, d = self._na, self._L, self._d
+        parts = []  # (count, upper start, lower start, width) for c and sigma
         if math.isfinite(cfg.centre_bound):
             b = cfg.centre_bound
-            dc = project_box(c, dc, -b, b, layer * b)
+            width = layer * b
+            parts.append((na * L * d, b - width, -b + width, width))
+        else:
+            parts.append((na * L * d, math.inf, -math.inf, 1.0))
         if math.isfinite(cfg.sigma_max) or cfg.sigma_min > 0:
             lo = cfg.sigma_min if cfg.sigma_min > 0 else -math.inf
             span = cfg.sigma_max - cfg.sigma_min if math.isfinite(cfg.sigma_max) else cfg.sigma_min
-            ds = project_box(sigma, ds, lo, cfg.sigma_max, layer * span)
-        return np.concatenate([dW.ravel(), dc.ravel(), ds.ravel()])
+            width = layer * span
+            parts.append((na * L, cfg.sigma_max - width, lo + width, width))
+        else:
+            parts.append((na * L, math.inf, -math.inf, 1.0))
+        if all(math.isinf(upper) and math.isinf(lower) for _, upper, lower, _ in parts):
+            return None
+        upper, lower, width = (
+            np.concatenate([np.full(n, part[k]) for n, *part in parts]) for k in range(3)
+        )
+        return upper, lower, width
+
+    @staticmethod
+    def _one_minus_ramp(s: np.ndarray) -> np.ndarray:
+        """``1 - _ramp(s)``, ``s`` overwritten."""
+        np.clip(s, 0.0, 1.0, out=s)
+        return 1.0 - s * s * (3.0 - 2.0 * s)
+
+    def _project_in_place(self, x, out) -> None:
+        """:func:`project_ball` on the weights, :func:`project_box` on c and sigma, in ``out``.
+
+        The same arithmetic, skipped where it cannot change the update: a joint whose weights
+        are inside the ball's boundary layer, the box while no parameter is in a layer (a NaN
+        parameter counts as in one), and the centres and widths when they do not adapt (zero
+        update).
+        """
+        cfg = self._config
+        nw = self._offsets[0]
+        if math.isfinite(cfg.weight_bound):
+            width = cfg.projection_layer * cfg.weight_bound
+            inner = cfg.weight_bound - width
+            W = x[:nw].reshape(self._na, self._M)
+            dW = out[:nw].reshape(self._na, self._M)
+            for i, norm2 in enumerate(np.sum(W * W, axis=-1).tolist()):
+                # Na scalars: plain floats are cheaper than arrays (the same IEEE arithmetic)
+                if math.sqrt(norm2) <= inner:
+                    continue  # inside the layer: lam = 0
+                radial = float(np.sum(W[i] * dW[i]))
+                if not radial > 0:
+                    continue  # moving inward: lam = 0
+                s = min(max((math.sqrt(norm2) - inner) / width, 0.0), 1.0)
+                lam = s * s * (3.0 - 2.0 * s)
+                dW[i] -= lam * radial / (norm2 if norm2 > 0 else 1.0) * W[i]
+        if self._box_bounds is None or not self._tune:
+            return
+        upper, lower, width = self._box_bounds
+        theta, dtheta = x[nw:], out[nw:]  # c and sigma, flat
+        if not (theta - upper).max() <= 0:  # some parameter in an upper layer
+            s = (theta - upper) / width
+            np.multiply(dtheta, self._one_minus_ramp(s), out=dtheta, where=dtheta > 0)
+        if not (lower - theta).max() <= 0:  # some parameter in a lower layer
+            s = (lower - theta) / width
+            np.multiply(dtheta, self._one_minus_ramp(s), out=dtheta, where=dtheta < 0)
