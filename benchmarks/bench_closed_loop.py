@@ -28,7 +28,7 @@ rounds:
 
 With ``--mechanisms``: only the wall time per simulated second of each mechanism's ready
 scenarios (:data:`MECHANISM_CASES`: the five-bar's circle, the 3-RRR's circle, the Delta's
-helix; CTC and the fully tuned RBFN) on both plants.
+helix; CTC, the fully tuned RBFN and, on the 3-RRR and the Delta, Slotine-Li) on both plants.
 
 The per-block timing wraps the callbacks (class attributes patched before the diagram is
 built), which adds ~1 us per call; the wall times above are measured without it. The
@@ -52,8 +52,8 @@ from drake_rbfn.simulate import simulate
 
 MECHANISM_CASES = (
     "circle_ctc", "circle_full",
-    "three_rrr_circle_ctc", "three_rrr_circle_full",
-    "delta_helix_ctc", "delta_helix_full",
+    "three_rrr_circle_ctc", "three_rrr_circle_full", "three_rrr_circle_slotine_li",
+    "delta_helix_ctc", "delta_helix_full", "delta_helix_slotine_li",
 )
 
 

@@ -11,13 +11,17 @@ from pydrake.multibody.plant import MultibodyPlant
 from drake_rbfn import FiveBar
 from drake_rbfn.dynamics import ActiveJointDynamics
 from drake_rbfn.fivebar import ACTIVE_JOINTS
-from drake_rbfn.mechanism import fivebar_urdf, scaled_urdf_text
+from drake_rbfn.mechanism import fivebar_urdf, scaled_urdf_text, set_inertial_parameters
+from drake_rbfn.model import load_model
 from drake_rbfn.regressor import (
     ActiveJointRegressor,
+    BodyRegressor,
+    OpenChainRegressor,
     RegressorColumns,
     compile_expressions,
     theta_of,
 )
+from drake_rbfn.scenario import load_scenario
 
 N_STATES = 120
 # Y_a theta and Ma vdot_r + Ca v_r + Ga are the same sums of O(0.1) products computed by two
@@ -189,3 +193,70 @@ def test_psi_dot_times_matches_finite_differences(bar, workspace_states, rng):
         # truncation (|v| h)^2 |Psi'''| ~ 1e-11, rounding eps |Psi| / h ~ 1e-10 (|Psi| ~ 1)
         np.testing.assert_allclose(got, fd, rtol=0, atol=1e-7 * (1.0 + np.abs(fd).max()))
         np.testing.assert_array_equal(got[bar.active_index], 0.0)
+
+
+# --------------------------------------------------------------------- per-body route
+def _random_open_chain_state(rng, n):
+    return rng.uniform(-np.pi, np.pi, n), *rng.normal(size=(3, n))
+
+
+@pytest.mark.parametrize("gravity_name", [None, "tilted"])
+def test_body_regressor_matches_the_symbolic_one(gravity_name, rng):
+    """The numeric per-body Y_O (base parameters) and the symbolic Y_O (Drake's lumped
+    parameters) give the same torque for the nominal inertias and for random ones, at random
+    open-chain states (q, v, a, u), with and without gravity."""
+    if gravity_name is None:
+        dyn = FiveBar.paper(com_scale=0.9).dynamics
+    else:
+        dyn = _gravity_model(GRAVITY[gravity_name], com_scale=0.9)
+    symbolic_route = OpenChainRegressor(dyn.plant)
+    numeric = BodyRegressor(dyn.plant)
+    # base parameters: the fewest; Drake's decomposition keeps 10 of the horizontal five-bar
+    assert numeric.num_parameters <= symbolic_route.num_parameters
+    if gravity_name is None:
+        assert numeric.num_parameters == 8
+    n = dyn.plant.num_positions()
+    other = dyn.plant.CreateDefaultContext()
+    # per body: mass, each COM coordinate and the central inertia (one factor) rescaled
+    rows = dyn.default_inertial_parameters().reshape(-1, 10)
+    scale = np.repeat(rng.uniform(0.5, 1.5, (len(rows), 5)), [1, 1, 1, 1, 6], axis=1)
+    set_inertial_parameters(dyn.plant, other, (rows * scale).ravel())
+    for context in (dyn.context, other):
+        theta_s = symbolic_route.theta_of(dyn.plant, context)
+        theta_n = numeric.theta_of(dyn.plant, context)
+        for _ in range(20):
+            x = _random_open_chain_state(rng, n)
+            want = symbolic_route(*x) @ theta_s
+            np.testing.assert_allclose(
+                numeric(*x) @ theta_n, want, rtol=0, atol=1e-12 * np.abs(want).max()
+            )
+
+
+@pytest.mark.parametrize("mechanism", ["three_rrr", "delta"])
+def test_per_body_identity_on_the_mechanisms(mechanism, rng):
+    """Y_a theta = Ma vdot_r + Ca v_r + Ga (ActiveJointDynamics) on the 3-RRR (per body and
+    symbolic) and the Delta (per body: the symbolic route does not build in minutes), near
+    each ready scenario's start."""
+    model = load_model(mechanism, com_scale=0.9)
+    start = load_scenario(f"{mechanism}_circle_ctc" if mechanism == "three_rrr"
+                          else "delta_helix_ctc").initial_point_m
+    q_a0 = model.inverse_kinematics(start)
+    methods = ["per_body", "symbolic"] if mechanism == "three_rrr" else ["auto"]
+    for method in methods:
+        reg = ActiveJointRegressor(model.dynamics, method=method)
+        assert reg.method == ("per_body" if method == "auto" else method)
+        theta = reg.theta_of(model)
+        for _ in range(10):
+            q_a = q_a0 + rng.uniform(-0.05, 0.05, q_a0.size)
+            v_a, v_r, vdot_r = rng.normal(size=(3, q_a0.size))
+            want = model.dynamics.inverse_dynamics(q_a, v_a, vdot_r, v_r)
+            np.testing.assert_allclose(
+                reg(q_a, v_a, v_r, vdot_r) @ theta, want, rtol=0,
+                atol=IDENTITY_RTOL * np.abs(want).max(),
+            )
+
+
+def test_auto_method_and_bad_method(nominal):
+    assert ActiveJointRegressor(nominal.dynamics).method == "symbolic"
+    with pytest.raises(ValueError, match="regressor method 'numeric'"):
+        ActiveJointRegressor(nominal.dynamics, method="numeric")

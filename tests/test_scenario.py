@@ -22,6 +22,7 @@ def test_paper_cases_exist_and_carry_the_paper_numbers():
     cases = paper_scenarios()
     assert list(cases) == list(PAPER_CASES)
     assert "linear_full_printed_start" in scenario_names()
+    assert {"three_rrr_circle_slotine_li", "delta_helix_slotine_li"} <= set(scenario_names())
     lin, cir = cases["linear_full"], cases["circle_full"]
     assert lin.trajectory.kind == "linear" and lin.duration_s == 8.0
     assert lin.trajectory.start_m == [0.04, 0.2] and lin.trajectory.end_m == [0.088, 0.136]

@@ -252,6 +252,7 @@ def test_true_parameters_inside_the_shrunk_box(controller, bar):
         ("viscous_max_Nms", 0.0),
         ("bias_max_Nm", float("inf")),
         ("friction_sign_width_rad_s", 0.0),
+        ("regressor", "numeric"),
     ],
 )
 def test_bad_configuration_names_the_field(nominal, field, value):
@@ -259,6 +260,22 @@ def test_bad_configuration_names_the_field(nominal, field, value):
     with pytest.raises(ValueError, match=f"SlotineLiConfig {field} = ") as info:
         SlotineLiController(config, nominal)
     assert "\n" not in str(info.value)
+
+
+def test_per_body_regressor_gives_the_same_model_torque(controller, nominal, workspace_states,
+                                                        rng):
+    """regressor: per_body (8 base parameters on the five-bar) and the default symbolic
+    regressor (10 lumped ones) give the same tau at theta_hat(0)."""
+    per_body = SlotineLiController(SlotineLiConfig(regressor="per_body"), nominal)
+    assert per_body.regressor.num_parameters == 8
+    contexts = [c.CreateDefaultContext() for c in (controller, per_body)]
+    for s in workspace_states(10):
+        values = _inputs(s, rng)
+        taus = []
+        for c, context in zip((controller, per_body), contexts, strict=True):
+            _fix_inputs(c, context, values)
+            taus.append(c.GetOutputPort("tau").Eval(context))
+        np.testing.assert_allclose(taus[1], taus[0], rtol=0, atol=1e-12 * np.abs(taus[0]).max())
 
 
 def test_learning_rates_of_the_wrong_length(nominal):

@@ -32,6 +32,10 @@ Optional columns after the inertial ones, per active joint ``i`` (in this order)
 * Coulomb friction ``tanh(v_i / eps)`` and viscous friction ``v_i`` (parameters: the
   friction coefficients, N m and N m s/rad, the model of :class:`JointFriction`);
 * a constant ``1`` (parameter: a constant torque, N m, e.g. minus a constant disturbance).
+
+For deep chains (the Delta) the symbolic expressions swell beyond use; :class:`BodyRegressor`
+computes the same ``Y_O theta`` numerically, body by body, with numerically lumped (base)
+parameters (``ActiveJointRegressor(method=...)``).
 """
 
 from __future__ import annotations
@@ -43,18 +47,18 @@ from dataclasses import dataclass
 import numpy as np
 from pydrake import symbolic
 from pydrake.multibody.plant import MultibodyPlant
-from pydrake.multibody.tree import BodyIndex, MultibodyForces_, SpatialInertia_, UnitInertia_
+from pydrake.multibody.tree import (
+    BodyIndex,
+    JacobianWrtVariable,
+    MultibodyForces_,
+    SpatialInertia_,
+    UnitInertia_,
+)
 
 from .dynamics import ActiveJointDynamics, DynamicsWorkspace
 
 
 # --------------------------------------------------------------------- expression compiler
-def _is_zero(e) -> bool:
-    if isinstance(e, symbolic.Expression):
-        return e.EqualTo(symbolic.Expression(0.0))
-    return float(e) == 0.0
-
-
 def _is_zero(e) -> bool:
     if isinstance(e, symbolic.Expression):
         return e.EqualTo(symbolic.Expression(0.0))
@@ -250,6 +254,201 @@ class OpenChainRegressor:
         return np.array([e.Evaluate(env) for e in self.lumped_parameters])
 
 
+# --------------------------------------------------------------------- open chain, per body
+RAW_PARAMETERS_PER_BODY = 10  # m, m p (3), m G (6): the entries of the spatial inertia
+
+
+def _skew(w: np.ndarray) -> np.ndarray:
+    return np.array([[0.0, -w[2], w[1]], [w[2], 0.0, -w[0]], [-w[1], w[0], 0.0]])
+
+
+def _inertia_times(w: np.ndarray) -> np.ndarray:
+    """L(w) (3 x 6) with J w = L(w) (Jxx, Jyy, Jzz, Jxy, Jxz, Jyz) for a symmetric J."""
+    x, y, z = w
+    return np.array(
+        [[x, 0.0, 0.0, y, z, 0.0], [0.0, y, 0.0, x, 0.0, z], [0.0, 0.0, z, 0.0, x, y]]
+    )
+
+
+def body_wrench_regressor(V: np.ndarray, A: np.ndarray) -> np.ndarray:
+    """K (6 x 10) with the wrench ``[n; f] = K pi`` a body needs for the motion (V, A).
+
+    V = [w; v_o] and A = [alpha; a_o] are the body's spatial velocity and acceleration in the
+    world, expressed in the body frame B; pi = (m, m p, m G) its inertia about Bo in B (G's
+    moments then products, Drake's order); the wrench is about Bo, in B (Newton-Euler):
+    ``n = J alpha + w x (J w) + h x a_o``, ``f = m a_o + alpha x h + w x (w x h)``.
+    """
+    w, alpha, a_o = V[:3], A[:3], A[3:]
+    K = np.zeros((6, RAW_PARAMETERS_PER_BODY))
+    K[3:, 0] = a_o
+    K[:3, 1:4] = -_skew(a_o)
+    sw = _skew(w)
+    K[3:, 1:4] = _skew(alpha) + sw @ sw
+    K[:3, 4:] = _inertia_times(alpha) + sw @ _inertia_times(w)
+    return K
+
+
+class BodyRegressor:
+    """``Y_O(q, v, a, u)`` of :class:`OpenChainRegressor` computed numerically, body by body.
+
+    The open chain's generalized force is ``sum_b J_b^T K_b(V_b, A_b) pi_b`` with each body's
+    Jacobian ``J_b``, Newton-Euler wrench regressor ``K_b`` (:func:`body_wrench_regressor`)
+    and raw parameters ``pi_b = (m, m p, m G)``: the products that the symbolic route's
+    lumped parameters are sums of. The terms: ``M a`` from ``A = J a``, ``-tau_g`` from the
+    gravity acceleration ``-g`` added to ``A`` (d'Alembert), ``C_O(v) u`` by the polarisation
+    ``(b(v + u) - b(v - u)) / 4`` of the bias terms at ``V = J w``, ``A = Jdot(w) w``.
+
+    The raw columns are linearly dependent (parameters the dynamics do not see, or see only in
+    sums). They are lumped numerically: a column-pivoted Gram-Schmidt of the raw regressor at
+    ``num_samples`` random states picks a set of independent ("base") raw columns, and the
+    others are their combinations, ``Y_rest = Y_base beta``. Then ``Y_raw pi = Y_base theta``
+    with ``theta = pi_base + beta pi_rest``: the base parameters (the fewest that the open
+    chain's dynamics determine; the symbolic route's may be more, and differ).
+
+    Evaluation uses one plant context of its own (not for concurrent use). Built in 0.06 s on
+    the 13-DoF Delta, whose symbolic expressions take minutes to add and longer to decompose;
+    an evaluation costs Drake's Jacobians (kept per q) and two bias-acceleration passes.
+    """
+
+    def __init__(self, plant: MultibodyPlant, *, num_samples: int | None = None, seed: int = 0):
+        if plant.num_positions() != plant.num_velocities():
+            raise ValueError("BodyRegressor needs q = v (revolute or prismatic joints only)")
+        self._plant = plant
+        self._context = plant.CreateDefaultContext()
+        self._frames_memo = None  # (q bytes, per-body Jacobians and rotations)
+        n = plant.num_positions()
+        self._num_positions = n
+        world = plant.world_body().index()
+        self._bodies = [
+            plant.get_body(BodyIndex(k)) for k in range(plant.num_bodies()) if k != world
+        ]
+        self._body_indices = [int(b.index()) for b in self._bodies]
+        self._gravity = np.concatenate([np.zeros(3), plant.gravity_field().gravity_vector()])
+        raw_names = []
+        for b in self._bodies:
+            m = f"m_{b.name()}"
+            raw_names += [m] + [f"({m} * p_{b.name()}({i}))" for i in range(3)]
+            raw_names += [f"({m} * G_{b.name()}({i}))" for i in range(6)]
+        self.raw_parameter_names = raw_names
+        # lumping: independent columns of the raw regressor at random states
+        rng = np.random.default_rng(seed)
+        p_raw = len(raw_names)
+        if num_samples is None:
+            num_samples = 2 * (p_raw // n + 1)
+        samples = np.vstack(
+            [
+                self.raw(rng.uniform(-np.pi, np.pi, n), *rng.normal(size=(3, n)))
+                for _ in range(num_samples)
+            ]
+        )
+        base = _independent_columns(samples)
+        rest = [k for k in range(p_raw) if k not in set(base)]
+        beta = np.linalg.lstsq(samples[:, base], samples[:, rest], rcond=None)[0]
+        residual = samples[:, rest] - samples[:, base] @ beta
+        scale = np.abs(samples).max()
+        if rest and np.abs(residual).max() > 1e-9 * scale:
+            raise ValueError("BodyRegressor: the lumping of the raw columns is not exact")
+        beta[np.abs(beta) < 1e-12] = 0.0  # round-off of structurally absent terms
+        self.base_columns = np.array(base)
+        # theta = L pi: L[:, base] = I, L[:, rest] = beta
+        self.lumping = np.zeros((len(base), p_raw))
+        self.lumping[:, base] = np.eye(len(base))
+        self.lumping[:, rest] = beta
+        self.parameter_names = [
+            " + ".join(
+                (raw_names[j] if c == 1.0 else f"{float(c)!r} * {raw_names[j]}")
+                for j, c in enumerate(row)
+                if c != 0.0
+            )
+            for row in self.lumping
+        ]
+        self.num_parameters = len(base)
+
+    @property
+    def num_positions(self) -> int:
+        return self._num_positions
+
+    def raw(self, q, v, a, u) -> np.ndarray:
+        """The raw regressor (n x 10 per body): ``Y_raw pi = M a + C_O(v) u - tau_g``."""
+        plant, context = self._plant, self._context
+        q = np.asarray(q, dtype=float)
+        v, a, u = (np.asarray(x, dtype=float) for x in (v, a, u))
+        frames = self._frames_at(q)
+        biases = []
+        for w in (v + u, v - u):
+            plant.SetVelocities(context, w)
+            accelerations = plant.CalcSpatialAccelerationsFromVdot(context, np.zeros(len(v)))
+            biases.append((w, accelerations))
+        Y = np.zeros((self._num_positions, RAW_PARAMETERS_PER_BODY * len(self._bodies)))
+        for k, (JB, RT6) in enumerate(frames):
+            K = body_wrench_regressor(np.zeros(6), JB @ a - RT6 @ self._gravity)
+            for sign, (w, accelerations) in zip((0.25, -0.25), biases, strict=True):
+                A = RT6 @ accelerations[self._body_indices[k]].get_coeffs()
+                K += sign * body_wrench_regressor(JB @ w, A)
+            Y[:, RAW_PARAMETERS_PER_BODY * k : RAW_PARAMETERS_PER_BODY * (k + 1)] = JB.T @ K
+        return Y
+
+    def _frames_at(self, q: np.ndarray) -> list[tuple[np.ndarray, np.ndarray]]:
+        """Per body at positions q (kept for repeated calls at one q): the Jacobian of V_WB
+        expressed in B (6 x n) and blockdiag(R_WB^T, R_WB^T), which re-expresses W in B."""
+        key = q.tobytes()
+        if self._frames_memo is not None and self._frames_memo[0] == key:
+            return self._frames_memo[1]
+        plant, context = self._plant, self._context
+        plant.SetPositions(context, q)
+        world = plant.world_frame()
+        frames = []
+        for b in self._bodies:
+            J = plant.CalcJacobianSpatialVelocity(
+                context, JacobianWrtVariable.kV, b.body_frame(), np.zeros(3), world, world
+            )
+            RT6 = np.zeros((6, 6))
+            RT6[:3, :3] = RT6[3:, 3:] = plant.EvalBodyPoseInWorld(context, b).rotation().matrix().T
+            frames.append((RT6 @ J, RT6))
+        self._frames_memo = (key, frames)
+        return frames
+
+    def __call__(self, q, v, a, u) -> np.ndarray:
+        """Y_O at positions q, velocity v, acceleration a and Coriolis argument u (n x p)."""
+        return self.raw(q, v, a, u)[:, self.base_columns]
+
+    def raw_parameters(self, plant: MultibodyPlant, context) -> np.ndarray:
+        """pi of the bodies' inertias in ``context`` of ``plant`` (bodies of the same names)."""
+        rows = []
+        for b in self._bodies:
+            M = plant.GetBodyByName(b.name()).CalcSpatialInertiaInBodyFrame(context)
+            G = M.get_unit_inertia()
+            m = M.get_mass()
+            rows.append(m * np.concatenate([[1.0], M.get_com(), G.get_moments(), G.get_products()]))
+        return np.concatenate(rows)
+
+    def theta_of(self, plant: MultibodyPlant, context) -> np.ndarray:
+        """The lumped parameters of the bodies' inertias in ``context`` of ``plant``."""
+        return self.lumping @ self.raw_parameters(plant, context)
+
+
+def _independent_columns(A: np.ndarray, tol: float = 1e-9) -> list[int]:
+    """Indices of independent columns of A, by column-pivoted Gram-Schmidt.
+
+    A column is dependent when its component orthogonal to the chosen ones is below
+    ``tol`` times its own norm (exact dependencies leave round-off, ~1e-15).
+    """
+    R = np.array(A, dtype=float)
+    norms = np.linalg.norm(R, axis=0)
+    chosen: list[int] = []
+    for _ in range(R.shape[1]):
+        remaining = np.linalg.norm(R, axis=0)
+        ratio = np.where(norms > 0, remaining / np.where(norms > 0, norms, 1.0), 0.0)
+        ratio[chosen] = 0.0
+        k = int(np.argmax(ratio))
+        if ratio[k] <= tol:
+            break
+        chosen.append(k)
+        e = R[:, k] / remaining[k]
+        R -= np.outer(e, e @ R)
+    return sorted(chosen)
+
+
 # --------------------------------------------------------------------- closed chain
 @dataclass(frozen=True)
 class RegressorColumns:
@@ -267,6 +466,16 @@ class RegressorColumns:
             )
 
 
+# "symbolic": OpenChainRegressor (Drake's lumped parameters, compiled expressions);
+# "per_body": BodyRegressor (numeric, base parameters); "auto": symbolic up to
+# SYMBOLIC_MAX_POSITIONS open-chain positions. Measured symbolic builds: five-bar (4 positions)
+# 0.02 s, 3-RRR (7) 0.17 s; Delta (13): adding the three symbolic inverse dynamics alone took
+# 291 s (rows of 0.4-2.2 MB as text) and the decomposition had not ended 6 min later; per
+# body, 0.06 s.
+REGRESSOR_METHODS = ("auto", "symbolic", "per_body")
+SYMBOLIC_MAX_POSITIONS = 8
+
+
 class ActiveJointRegressor:
     """``Y_a(q, v, v_r, vdot_r)`` of a closed chain: ``Y_a theta = Ma vdot_r + Ca v_r + Ga``.
 
@@ -274,17 +483,35 @@ class ActiveJointRegressor:
         dynamics: the active-joint dynamics whose ``Psi`` (kinematics only; its parameters do
             not enter) and open-chain plant the regressor uses.
         columns: the optional friction and bias columns.
+        method: the open-chain regressor, ``"symbolic"`` (:class:`OpenChainRegressor`),
+            ``"per_body"`` (:class:`BodyRegressor`) or ``"auto"`` (symbolic for open chains of
+            up to :data:`SYMBOLIC_MAX_POSITIONS` positions, where it builds in well under a
+            second).
 
     Column layout: the ``p`` lumped inertial parameters of :class:`OpenChainRegressor`, then
     (if ``columns.friction``) Na Coulomb and Na viscous columns, then (if ``columns.bias``)
     Na constant columns; :attr:`parameter_names` names each.
     """
 
-    def __init__(self, dynamics: ActiveJointDynamics, columns: RegressorColumns | None = None):
+    def __init__(
+        self,
+        dynamics: ActiveJointDynamics,
+        columns: RegressorColumns | None = None,
+        method: str = "auto",
+    ):
         self.columns = columns if columns is not None else RegressorColumns()
         self.columns.validate()
         self.dynamics = dynamics
-        self.open_chain = OpenChainRegressor(dynamics.plant)
+        if method not in REGRESSOR_METHODS:
+            raise ValueError(f"regressor method {method!r}: expected one of {REGRESSOR_METHODS}")
+        if method == "auto":
+            n = dynamics.plant.num_positions()
+            method = "symbolic" if n <= SYMBOLIC_MAX_POSITIONS else "per_body"
+        self.method = method
+        if method == "symbolic":
+            self.open_chain = OpenChainRegressor(dynamics.plant)
+        else:
+            self.open_chain = BodyRegressor(dynamics.plant)
         na = dynamics.num_active
         self.num_active = na
         names = list(self.open_chain.parameter_names)

@@ -52,7 +52,7 @@ import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import BasicVector, LeafSystem, ValueProducer
 
-from ..regressor import ActiveJointRegressor, RegressorColumns
+from ..regressor import REGRESSOR_METHODS, ActiveJointRegressor, RegressorColumns
 
 
 @dataclass
@@ -78,6 +78,7 @@ class SlotineLiConfig:
     coulomb_max_Nm: float = 1.0  # N m, upper bound of the Coulomb coefficients
     viscous_max_Nms: float = 1.0  # N m s/rad, upper bound of the viscous coefficients
     bias_max_Nm: float = 1.0  # N m, bound of the constant torques
+    regressor: str = "auto"  # "symbolic", "per_body" or "auto" (ActiveJointRegressor's method)
 
     def columns(self) -> RegressorColumns:
         return RegressorColumns(
@@ -111,6 +112,8 @@ class SlotineLiConfig:
             positive(name)
         if not (0 < self.projection_relative_width < 1):
             fail("projection_relative_width", "a value in (0, 1) (keeps the nominal signs)")
+        if self.regressor not in REGRESSOR_METHODS:
+            fail("regressor", f"one of {REGRESSOR_METHODS}")
         if not (0 < self.projection_boundary_layer <= 1):
             fail("projection_boundary_layer", "a value in (0, 1]")
 
@@ -173,7 +176,7 @@ class SlotineLiController(LeafSystem):
         config.validate()
         self._config = config
         dynamics = getattr(nominal, "dynamics", nominal)
-        self.regressor = ActiveJointRegressor(dynamics, config.columns())
+        self.regressor = ActiveJointRegressor(dynamics, config.columns(), config.regressor)
         config.validate(self.regressor.num_parameters)
         na, p = dynamics.num_active, self.regressor.num_parameters
         self._na, self._p = na, p
