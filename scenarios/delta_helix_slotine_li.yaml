@@ -24,6 +24,7 @@ controller:
   # window [0.5, 1] s RMS e_x, e_y, e_z): K = 150 -> 0.12, 0.25, 0.10 mm, peak torque 53 N m;
   # K = 50 -> 0.12, 0.24, 0.10 mm, a larger start transient (6.3 mm max e_x against 5.5 mm)
   # and 20 % more wall time. Lambda and the learning rate were not varied (the five-bar's).
+  # The full 4 s run (K = 150): window RMS 0.13, 0.16, 0.11 mm, 47 s of wall time.
   K: [150.0, 150.0, 150.0]
   slotine_li:
     learning_rate_per_J: 100.0  # 1/J, Gamma = this x diag(box half-width^2), as circle_slotine_li

@@ -3,7 +3,8 @@
 # K r, the symbolic regressor (19 lumped inertial parameters) + 9 friction / bias columns.
 # Ma of this 3-RRR is 0.019-0.051 kg m^2 on the circle (the five-bar's range), so the
 # five-bar's Slotine-Li settings serve (circle_slotine_li). Tuning: none beyond checking them
-# (1 s run, SAP: window [0.5, 1] s RMS e_x, e_y 0.17, 0.23 mm, against CTC's ~1.1 mm).
+# (1 s run, SAP: window [0.5, 1] s RMS e_x, e_y 0.17, 0.23 mm, against CTC's ~1.1 mm; the
+# full 10 s run: 0.126, 0.126 mm, 67 s of wall time).
 mechanism: three_rrr
 trajectory:
   kind: circle
