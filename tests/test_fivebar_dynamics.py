@@ -157,3 +157,30 @@ def test_reduced_plant_paths_agree(workspace_states, rng):
         (d_fast, x_fast), (d_gen, x_gen) = out
         np.testing.assert_allclose(d_fast, d_gen, rtol=0, atol=RTOL * np.abs(d_gen).max())
         np.testing.assert_allclose(x_fast, x_gen, rtol=0, atol=1e-13)
+
+
+def test_chain_terms_equal_the_plant(nominal, workspace_states):
+    """q_O, Psi and Psidot in the plant's layout (closed form) against ActiveJointDynamics."""
+    closed = nominal.closed_form_dynamics()
+    dyn = nominal.dynamics
+    for state in workspace_states(20):
+        q_O, psi, psi_dot = closed.chain_terms(state.q, state.v)
+        np.testing.assert_allclose(q_O, dyn.full_positions(state.q), rtol=0, atol=1e-15)
+        np.testing.assert_allclose(psi, dyn.psi(state.q), rtol=0, atol=1e-13)
+        expected = np.column_stack([dyn.psi_dot_times(state.q, state.v, e) for e in np.eye(2)])
+        np.testing.assert_allclose(psi_dot, expected, rtol=0, atol=RTOL * np.abs(expected).max())
+
+
+def test_regressor_through_the_closed_form(nominal, workspace_states, rng):
+    """Slotine-Li's regressor with the closed form's chain terms equals the plant's."""
+    from drake_rbfn.regressor import ActiveJointRegressor, RegressorColumns
+
+    columns = RegressorColumns(friction=True, bias=True)
+    plant = ActiveJointRegressor(nominal.dynamics, columns)
+    fast = ActiveJointRegressor(nominal.dynamics, columns,
+                                closed_form=nominal.closed_form_dynamics())
+    for state in workspace_states(20):
+        v_r, vdot_r = rng.uniform(-3, 3, size=2), rng.uniform(-50, 50, size=2)
+        expected = plant(state.q, state.v, v_r, vdot_r)
+        got = fast(state.q, state.v, v_r, vdot_r)
+        np.testing.assert_allclose(got, expected, rtol=0, atol=RTOL * np.abs(expected).max())

@@ -76,6 +76,47 @@ class FiveBarClosedForm:
         J = -np.array([[hp11, -hp01], [-hp10, hp00]]) @ np.array([[ha00, ha01], [ha10, ha11]])
         return theta_p, J / det
 
+    def passive_jacobian_rate(self, q_a, v_a) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(theta_p, J, Jdot) at the state (q_a, v_a):
+        ``Jdot = -(dH/dp)^-1 (d/dt(dH/da) + d/dt(dH/dp) J)`` along the closed-chain motion."""
+        theta_p, J = self.passive_jacobian(q_a)
+        a1, a2 = float(q_a[0]), float(q_a[1])
+        p1, p2 = float(theta_p[0]), float(theta_p[1])
+        v1, v2 = float(v_a[0]), float(v_a[1])
+        pd1, pd2 = J @ np.array([v1, v2])
+        g = self.kinematics.geometry
+        hp00, hp01 = -g.l12 * math.sin(p1), g.l22 * math.sin(p2)
+        hp10, hp11 = g.l12 * math.cos(p1), -g.l22 * math.cos(p2)
+        det = hp00 * hp11 - hp01 * hp10
+        hp_inv = np.array([[hp11, -hp01], [-hp10, hp00]]) / det
+        ha_dot = np.array(
+            [
+                [-g.l11 * math.cos(a1) * v1, g.l21 * math.cos(a2) * v2],
+                [-g.l11 * math.sin(a1) * v1, g.l21 * math.sin(a2) * v2],
+            ]
+        )
+        hp_dot = np.array(
+            [
+                [-g.l12 * math.cos(p1) * pd1, g.l22 * math.cos(p2) * pd2],
+                [-g.l12 * math.sin(p1) * pd1, g.l22 * math.sin(p2) * pd2],
+            ]
+        )
+        return theta_p, J, -hp_inv @ (ha_dot + hp_dot @ J)
+
+    def chain_terms(self, q_a, v_a) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(q_O, Psi, Psidot) in the plant's layout at the state (q_a, v_a): the closed chain's
+        configuration and ``dq_O/dq_a`` with its rate (kinematics only: no inertial
+        parameter enters). The plant's elbow angles are relative, ``p_i - a_i``, so their rows
+        are ``J_i - e_i`` and ``Jdot_i``."""
+        theta_p, J, J_dot = self.passive_jacobian_rate(q_a, v_a)
+        index = self.plant[0]
+        q_O = np.zeros(4)
+        q_O[index["a1"]], q_O[index["a2"]] = q_a[0], q_a[1]
+        q_O[index["p1"]], q_O[index["p2"]] = theta_p[0] - q_a[0], theta_p[1] - q_a[1]
+        psi_dot = np.zeros((4, 2))
+        psi_dot[index["p1"]], psi_dot[index["p2"]] = J_dot[0], J_dot[1]
+        return q_O, self.plant_psi(J), psi_dot
+
     def plant_psi(self, J: np.ndarray) -> np.ndarray:
         """``Psi = dq_O/dq_a`` (4 x 2) in the plant's layout, from :meth:`passive_jacobian`'s J
         (the plant's elbow angles are relative: ``p_i - a_i``, so their rows are J_i - e_i)."""

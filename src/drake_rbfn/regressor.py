@@ -487,6 +487,10 @@ class ActiveJointRegressor:
             ``"per_body"`` (:class:`BodyRegressor`) or ``"auto"`` (symbolic for open chains of
             up to :data:`SYMBOLIC_MAX_POSITIONS` positions, where it builds in well under a
             second).
+        closed_form: optional, an object whose ``chain_terms(q_a, v_a)`` gives the closed
+            chain's ``(q_O, Psi, Psidot)`` in the plant's layout faster than the plant does
+            (the five-bar's :class:`~drake_rbfn.fivebar_dynamics.FiveBarClosedForm`); they are
+            kinematic, so a closed form of any parameters serves.
 
     Column layout: the ``p`` lumped inertial parameters of :class:`OpenChainRegressor`, then
     (if ``columns.friction``) Na Coulomb and Na viscous columns, then (if ``columns.bias``)
@@ -498,7 +502,9 @@ class ActiveJointRegressor:
         dynamics: ActiveJointDynamics,
         columns: RegressorColumns | None = None,
         method: str = "auto",
+        closed_form=None,
     ):
+        self._closed_form = closed_form
         self.columns = columns if columns is not None else RegressorColumns()
         self.columns.validate()
         self.dynamics = dynamics
@@ -554,12 +560,15 @@ class ActiveJointRegressor:
         if memo is not None and memo[0] == key:
             return memo[1]
         dyn = self.dynamics
-        psi = dyn.psi(q_a, ws=ws).copy()
-        q_O = dyn.set_positions(q_a, ws=ws)
-        # Psidot(v) is linear in its argument: one column per active direction
-        psi_dot = np.column_stack(
-            [dyn.psi_dot_times(q_a, v_a, e, ws=ws) for e in np.eye(self.num_active)]
-        )
+        if self._closed_form is not None:
+            q_O, psi, psi_dot = self._closed_form.chain_terms(q_a, v_a)
+        else:
+            psi = dyn.psi(q_a, ws=ws).copy()
+            q_O = dyn.set_positions(q_a, ws=ws)
+            # Psidot(v) is linear in its argument: one column per active direction
+            psi_dot = np.column_stack(
+                [dyn.psi_dot_times(q_a, v_a, e, ws=ws) for e in np.eye(self.num_active)]
+            )
         Y = np.zeros((self.num_active, self.num_parameters))
         na, k = self.num_active, self.num_inertial
         if self.columns.friction:

@@ -176,7 +176,14 @@ class SlotineLiController(LeafSystem):
         config.validate()
         self._config = config
         dynamics = getattr(nominal, "dynamics", nominal)
-        self.regressor = ActiveJointRegressor(dynamics, config.columns(), config.regressor)
+        # the five-bar's closed form gives Psi and Psidot (kinematics only) without the plant
+        make_closed_form = getattr(nominal, "closed_form_dynamics", None)
+        self.regressor = ActiveJointRegressor(
+            dynamics,
+            config.columns(),
+            config.regressor,
+            closed_form=make_closed_form() if make_closed_form is not None else None,
+        )
         config.validate(self.regressor.num_parameters)
         na, p = dynamics.num_active, self.regressor.num_parameters
         self._na, self._p = na, p
