@@ -254,3 +254,46 @@ def test_a_sap_run_asks_for_no_time_off_the_grid(monkeypatch):
     # construction's check of t = 0); the reduced plant's variable steps are not on a grid,
     # so it solves its ~3 stage times per step directly
     assert solved["sap"] == 1 and solved["reduced"] > 100, solved
+
+
+def test_any_mechanism_is_tabulated_on_the_grid(monkeypatch):
+    """PathKinematics.joint_motion_batch: the values of joint_motion time after time, a
+    rejected row flagged; and a SAP run of the 3-RRR solves no stage time on its own."""
+    from drake_rbfn.diagram import make_path
+    from drake_rbfn.model import PathKinematics, load_model
+    from drake_rbfn.scenario import load_scenario
+    from drake_rbfn.simulate import simulate
+
+    s = load_scenario("three_rrr_circle_full")
+    model, path = load_model(s.mechanism, 1.0), make_path(s)
+    t = np.arange(20) * 5e-4
+    P, Pd, Pdd = (np.array(a) for a in path.evaluate_many(t))
+    P[7] = 10.0  # far outside the workspace
+    q, v, a, ok = model.kinematics.joint_motion_batch(P, Pd, Pdd)
+    assert ok.tolist() == [k != 7 for k in range(20)]
+    fresh = load_model(s.mechanism, 1.0).kinematics
+    for k in np.flatnonzero(ok):
+        expected = fresh.joint_motion(P[k], Pd[k], Pdd[k])
+        for got, want in zip((q[k], v[k], a[k]), expected, strict=True):
+            np.testing.assert_allclose(got, want, rtol=0, atol=1e-12 * max(1.0, np.abs(want).max()))
+
+    calls = {"direct": 0, "in_batch": False}
+    direct, batch = PathKinematics.joint_motion, PathKinematics.joint_motion_batch
+
+    def counted(self, *args):  # a solve of its own, not one of a batch's
+        calls["direct"] += not calls["in_batch"]
+        return direct(self, *args)
+
+    def batched(self, *args):
+        calls["in_batch"] = True
+        try:
+            return batch(self, *args)
+        finally:
+            calls["in_batch"] = False
+
+    monkeypatch.setattr(PathKinematics, "joint_motion", counted)
+    monkeypatch.setattr(PathKinematics, "joint_motion_batch", batched)
+    s.duration_s, s.metric_window_start_s = 0.05, 0.0
+    simulate(s)
+    # one direct solve: the construction's check of t = 0; every stage time is on the grid
+    assert calls["direct"] == 1, calls

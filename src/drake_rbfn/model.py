@@ -44,6 +44,11 @@ class PathKinematics:
     Either way the result is the working mode's solution to Newton's tolerance (~1e-14).
     """
 
+    # grid times a trajectory source tabulates at once: each is a Newton solve (~1-2 ms on the
+    # Delta), so a batch is kept short (50 ms of a 1 ms plant's h/2 grid) to waste little
+    # beyond the end of a run
+    batch_size = 100
+
     def __init__(self, kinematics: NumericKinematics):
         self.numeric = kinematics
         self.coordinates = kinematics.coordinates
@@ -94,6 +99,31 @@ class PathKinematics:
             x, lambda guess: self.numeric.joint_motion(x, xdot, xddot, guess=guess)
         )
         return q[self._active].copy(), v_a, vdot_a
+
+    def joint_motion_batch(
+        self, x, xdot, xddot
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """:meth:`joint_motion` of N task motions (arrays (N, num_task)), solved in order, each
+        from the previous solution, as a path's consecutive points are.
+
+        Returns ``(q_a, v_a, vdot_a, ok)``: three (N, Na) arrays and a boolean mask (N,);
+        a row that :meth:`joint_motion` rejects has ``ok`` False and zeros (call
+        :meth:`joint_motion` on it for the error). The same interface as the five-bar's
+        :meth:`~drake_rbfn.kinematics.FiveBarKinematics.joint_motion_batch`, so the trajectory
+        source tabulates any mechanism's reference on the simulator's grid.
+        """
+        X, Xd, Xdd = (
+            np.asarray(a, dtype=float).reshape(-1, self.num_task) for a in (x, xdot, xddot)
+        )
+        n, na = len(X), len(self._active)
+        q, v, a = np.zeros((n, na)), np.zeros((n, na)), np.zeros((n, na))
+        ok = np.ones(n, dtype=bool)
+        for k in range(n):
+            try:
+                q[k], v[k], a[k] = self.joint_motion(X[k], Xd[k], Xdd[k])
+            except ValueError:
+                ok[k] = False
+        return q, v, a, ok
 
 
 class MechanismModel:

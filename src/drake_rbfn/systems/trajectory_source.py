@@ -45,9 +45,12 @@ class TrajectorySource(Diagram):
 
     ``grid_period_s``, when given, is the spacing of the times the simulator will ask for
     (e.g. half the plant step: RK3 evaluates the derivatives at t, t + h/2 and t + h). The
-    exact inverse kinematics is then computed ahead, in vectorised batches of ``BATCH`` grid
-    times (:meth:`~drake_rbfn.kinematics.FiveBarKinematics.joint_motion_batch`, needs the path's
-    ``evaluate_many``), and a time within 16 ulps of a grid time gets that grid time's values
+    exact inverse kinematics is then computed ahead, in batches of ``BATCH`` grid times
+    (``kinematics.joint_motion_batch``: vectorised for the five-bar,
+    :meth:`~drake_rbfn.kinematics.FiveBarKinematics.joint_motion_batch`; time after time from
+    the previous solution for the others, :meth:`~drake_rbfn.model.PathKinematics.
+    joint_motion_batch`, in its shorter ``batch_size``; needs the path's ``evaluate_many``),
+    and a time within 16 ulps of a grid time gets that grid time's values
     (a difference of ~1e-15 |v_d| rad, i.e. rounding). Any other time, and a grid time the
     batch rejects, is computed on its own as without the grid, so the values never depend on
     whether a time was on the grid beyond rounding.
@@ -85,7 +88,7 @@ class DesiredMotion(LeafSystem):
     """The desired motion of :class:`TrajectorySource` as one output ``desired`` =
     ``[q_d; v_d; vdot_d; p_d]`` (sizes :attr:`sizes`), a function of time only."""
 
-    BATCH = 2000  # grid times per vectorised batch
+    BATCH = 2000  # grid times per vectorised batch (kinematics may ask for fewer: batch_size)
 
     def __init__(
         self,
@@ -109,6 +112,7 @@ class DesiredMotion(LeafSystem):
             and hasattr(kinematics, "joint_motion_batch")
         )
         self._grid_period = float(grid_period_s) if use_grid else None
+        self._batch = int(getattr(kinematics, "batch_size", self.BATCH))  # grid times a batch
         self._batches: dict[int, tuple[np.ndarray, np.ndarray]] = {}  # two newest: rows, ok
         p, pdot, pddot = path.evaluate(0.0)  # raises for a start outside the workspace
         q_d, _, _ = kinematics.joint_motion(p, pdot, pddot)
@@ -136,7 +140,7 @@ class DesiredMotion(LeafSystem):
         k = round(t / self._grid_period)
         if k < 0 or abs(t - k * self._grid_period) > 16.0 * math.ulp(t):
             return None
-        b, i = divmod(k, self.BATCH)
+        b, i = divmod(k, self._batch)
         batch = self._batches.get(b)
         if batch is None:
             batch = self._tabulate(b)
@@ -144,8 +148,9 @@ class DesiredMotion(LeafSystem):
         return rows[i] if ok[i] else None
 
     def _tabulate(self, b: int) -> tuple[np.ndarray, np.ndarray]:
-        """Batch ``b``: rows [q_d, v_d, vdot_d, p_d] at grid times b BATCH ... (b + 1) BATCH - 1."""
-        k = np.arange(b * self.BATCH, (b + 1) * self.BATCH)
+        """Batch ``b``: rows [q_d, v_d, vdot_d, p_d] at the batch's grid times (``_batch`` of
+        them from ``b _batch``)."""
+        k = np.arange(b * self._batch, (b + 1) * self._batch)
         P, Pd, Pdd = self._path.evaluate_many(k * self._grid_period)
         q, v, vdot, ok = self._kinematics.joint_motion_batch(P, Pd, Pdd)
         rows = np.concatenate([q, v, vdot, P], axis=1)
