@@ -204,6 +204,7 @@ class NumericKinematics:
             )
         self._last = q_ref.copy()
         self._predictor = None
+        self._inverse_checked: tuple[bytes, SingularityMeasure | None] = (b"", None)
         self.reference_positions = self.forward(q_ref[self.active_q_index], guess=q_ref)
         self.reference_task = self.task_coordinates(self.reference_positions)
         self._last = self.reference_positions.copy()
@@ -461,7 +462,8 @@ class NumericKinematics:
             )
         q = self.reference_positions if guess is None else np.asarray(guess, dtype=float)
         q = q.copy()
-        start = self.singularity(q)
+        checked = self._inverse_checked  # (positions, measures) of the last solution
+        start = checked[1] if checked[0] == q.tobytes() else self.singularity(q)
         if start.type1 < max(self.min_type1, 1e-9):
             raise ValueError(
                 f"{self.name}: inverse kinematics start q = {_fmt(q)} is at a type I "
@@ -501,6 +503,8 @@ class NumericKinematics:
                 f"{self.name}: task point x = {_fmt(x)} is too near a type II singularity "
                 f"(measure {measure.type2:.3g} < min_type2 {self.min_type2:g})"
             )
+        # a path's next solve starts here: its start check needs these measures, not new SVDs
+        self._inverse_checked = (q.tobytes(), measure)
         return q
 
     def inverse_active(self, x, *, guess=None) -> np.ndarray:
@@ -519,20 +523,27 @@ class NumericKinematics:
                 "actuators: joint_motion needs a square task Jacobian"
             )
         q = self.inverse(x, guess=guess)
-        J = self.task_jacobian(q)
+        self._set(q)
+        psi, J_H = self._velocity_map_here()  # once, for J_x and Jdot_x v_a
+        J = self._task_jacobian_full() @ psi
         v_a = np.linalg.solve(J, np.asarray(xdot, dtype=float))
-        vdot_a = np.linalg.solve(J, np.asarray(xddot, dtype=float) - self.task_bias(q, v_a))
+        bias = self._task_bias_here(psi, J_H, v_a)
+        vdot_a = np.linalg.solve(J, np.asarray(xddot, dtype=float) - bias)
         return q, v_a, vdot_a
 
     # ------------------------------------------------------------------ velocities
-    def velocity_map(self, q) -> np.ndarray:
-        """Psi = dv/dv_a (num_velocities x num_active) at closed plant positions ``q``."""
-        self._set(np.asarray(q, dtype=float))
+    def _velocity_map_here(self) -> tuple[np.ndarray, np.ndarray]:
+        """(Psi, dH/dv) at the context's positions (closed)."""
         J = self._closure_jacobian()
         psi = np.zeros((self.plant.num_velocities(), self.num_active))
         psi[self.active_v_index] = np.eye(self.num_active)
         psi[self.passive_v_index] = -_pinv(J[:, self.passive_v_index]) @ J[:, self.active_v_index]
-        return psi
+        return psi, J
+
+    def velocity_map(self, q) -> np.ndarray:
+        """Psi = dv/dv_a (num_velocities x num_active) at closed plant positions ``q``."""
+        self._set(np.asarray(q, dtype=float))
+        return self._velocity_map_here()[0]
 
     def task_jacobian(self, q) -> np.ndarray:
         """J_x (num_task x num_active): task velocity = J_x v_a, at closed positions ``q``."""
@@ -541,10 +552,13 @@ class NumericKinematics:
 
     def task_bias(self, q, v_a) -> np.ndarray:
         """Jdot_x v_a: task acceleration = J_x vdot_a + Jdot_x v_a, at closed ``q``."""
-        q = np.asarray(q, dtype=float)
-        psi = self.velocity_map(q)  # sets the positions
+        self._set(np.asarray(q, dtype=float))
+        psi, J_H = self._velocity_map_here()
+        return self._task_bias_here(psi, J_H, v_a)
+
+    def _task_bias_here(self, psi, J_H, v_a) -> np.ndarray:
+        """:meth:`task_bias` at the context's positions, with their Psi and dH/dv."""
         ctx = self.context
-        J_H = self._closure_jacobian()
         v = psi @ np.asarray(v_a, dtype=float)
         self.plant.SetVelocities(ctx, v)
         a_H = []
