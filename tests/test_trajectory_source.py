@@ -277,7 +277,7 @@ def test_any_mechanism_is_tabulated_on_the_grid(monkeypatch):
         for got, want in zip((q[k], v[k], a[k]), expected, strict=True):
             np.testing.assert_allclose(got, want, rtol=0, atol=1e-12 * max(1.0, np.abs(want).max()))
 
-    calls = {"direct": 0, "in_batch": False}
+    calls = {"direct": 0, "in_batch": False, "tabulated": 0}
     direct, batch = PathKinematics.joint_motion, PathKinematics.joint_motion_batch
 
     def counted(self, *args):  # a solve of its own, not one of a batch's
@@ -287,13 +287,21 @@ def test_any_mechanism_is_tabulated_on_the_grid(monkeypatch):
     def batched(self, *args):
         calls["in_batch"] = True
         try:
-            return batch(self, *args)
+            out = batch(self, *args)
+            calls["tabulated"] += len(out[3])
+            return out
         finally:
             calls["in_batch"] = False
 
     monkeypatch.setattr(PathKinematics, "joint_motion", counted)
     monkeypatch.setattr(PathKinematics, "joint_motion_batch", batched)
-    s.duration_s, s.metric_window_start_s = 0.05, 0.0
-    simulate(s)
-    # one direct solve: the construction's check of t = 0; every stage time is on the grid
-    assert calls["direct"] == 1, calls
+    # 50 plant steps: the RBFN controller's RK3 asks for the h/2 grid (101 times: two batches
+    # of 100), the computed-torque controller, with no continuous state, for the plant's steps
+    # (51 times: one batch)
+    for name, tabulated in (("three_rrr_circle_full", 200), ("three_rrr_circle_ctc", 100)):
+        s = load_scenario(name)
+        s.duration_s, s.metric_window_start_s = 0.05, 0.0
+        calls.update(direct=0, tabulated=0)
+        simulate(s)
+        # one direct solve: the construction's check of t = 0; every other time is on the grid
+        assert calls["direct"] == 1 and calls["tabulated"] == tabulated, (name, calls)

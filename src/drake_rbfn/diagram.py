@@ -152,10 +152,13 @@ def build_diagram(
     q_port, v_port = split.get_output_port(0), split.get_output_port(1)
 
     # On the discrete plant, the simulator asks for the reference at multiples of half the
-    # plant step (RK3's stages at t, t + h/2, t + h between plant steps): tabulate those ahead.
-    grid = s.plant.time_step_s / 2 if s.plant.kind == "sap" else None
-    source = add("trajectory", TrajectorySource(true_model.kinematics, path, grid_period_s=grid))
+    # plant step (RK3's stages at t, t + h/2, t + h between plant steps) when the controller
+    # has a continuous state, else at the plant's steps only: tabulate those ahead.
     c = s.controller
+    grid = None
+    if s.plant.kind == "sap":
+        grid = s.plant.time_step_s if c.kind == "ctc" else s.plant.time_step_s / 2
+    source = add("trajectory", TrajectorySource(true_model.kinematics, path, grid_period_s=grid))
     if c.kind == "ctc":
         reference = add("reference", ComputedTorqueReference(Kp=c.Kp, Kv=c.Kv))
     else:
