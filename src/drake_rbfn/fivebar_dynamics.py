@@ -110,12 +110,17 @@ class FiveBarClosedForm:
         are ``J_i - e_i`` and ``Jdot_i``."""
         theta_p, J, J_dot = self.passive_jacobian_rate(q_a, v_a)
         index = self.plant[0]
+        psi_dot = np.zeros((4, 2))
+        psi_dot[index["p1"]], psi_dot[index["p2"]] = J_dot[0], J_dot[1]
+        return self.plant_positions(q_a, theta_p), self.plant_psi(J), psi_dot
+
+    def plant_positions(self, q_a, theta_p) -> np.ndarray:
+        """q_O in the plant's layout from the active and the absolute passive angles."""
+        index = self.plant[0]
         q_O = np.zeros(4)
         q_O[index["a1"]], q_O[index["a2"]] = q_a[0], q_a[1]
         q_O[index["p1"]], q_O[index["p2"]] = theta_p[0] - q_a[0], theta_p[1] - q_a[1]
-        psi_dot = np.zeros((4, 2))
-        psi_dot[index["p1"]], psi_dot[index["p2"]] = J_dot[0], J_dot[1]
-        return q_O, self.plant_psi(J), psi_dot
+        return q_O
 
     def plant_psi(self, J: np.ndarray) -> np.ndarray:
         """``Psi = dq_O/dq_a`` (4 x 2) in the plant's layout, from :meth:`passive_jacobian`'s J

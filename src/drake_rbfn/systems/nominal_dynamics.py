@@ -87,4 +87,3 @@ class NominalDynamics(LeafSystem):
         else:
             tau = self._dynamics.inverse_dynamics(*args, ws=self._workspace(context))
         output.SetFromVector(tau)
-

@@ -86,8 +86,9 @@ class ReducedPlant(LeafSystem):
         q_a, v_a = x[: self._na], x[self._na :]
         closed = self._closed_form(context)
         if closed is not None:
-            q_O = self._dyn.full_positions(q_a)
-            v_O = closed.plant_psi(closed.passive_jacobian(q_a)[1]) @ v_a
+            theta_p, J = closed.passive_jacobian(q_a)  # one kinematics solve for both
+            q_O = closed.plant_positions(q_a, theta_p)
+            v_O = closed.plant_psi(J) @ v_a
         else:
             ws = self._workspace(context)
             q_O = self._dyn.set_positions(q_a, ws=ws)  # one kinematics solve, cached for psi
