@@ -62,33 +62,38 @@ class FiveBarClosedForm:
         self.chains = chains
         self.plant = plant
 
-    def passive_jacobian(self, q_a) -> tuple[np.ndarray, np.ndarray]:
-        """(theta_p, J): absolute passive angles and ``J = dtheta_p/dtheta_a`` at ``q_a``."""
+    def _constraint_terms(self, q_a) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(theta_p, dH/da, (dH/dp)^-1) at ``q_a``: the loop closure's Jacobians (eq 56)."""
         a1, a2 = float(q_a[0]), float(q_a[1])
         _, theta_p = self.kinematics.forward_kinematics_full((a1, a2))
         p1, p2 = float(theta_p[0]), float(theta_p[1])
         g = self.kinematics.geometry
-        ha00, ha01 = -g.l11 * math.sin(a1), g.l21 * math.sin(a2)
-        ha10, ha11 = g.l11 * math.cos(a1), -g.l21 * math.cos(a2)
+        H_a = np.array(
+            [
+                [-g.l11 * math.sin(a1), g.l21 * math.sin(a2)],
+                [g.l11 * math.cos(a1), -g.l21 * math.cos(a2)],
+            ]
+        )
         hp00, hp01 = -g.l12 * math.sin(p1), g.l22 * math.sin(p2)
         hp10, hp11 = g.l12 * math.cos(p1), -g.l22 * math.cos(p2)
         det = hp00 * hp11 - hp01 * hp10
-        J = -np.array([[hp11, -hp01], [-hp10, hp00]]) @ np.array([[ha00, ha01], [ha10, ha11]])
-        return theta_p, J / det
+        return theta_p, H_a, np.array([[hp11, -hp01], [-hp10, hp00]]) / det
+
+    def passive_jacobian(self, q_a) -> tuple[np.ndarray, np.ndarray]:
+        """(theta_p, J): absolute passive angles and ``J = dtheta_p/dtheta_a`` at ``q_a``."""
+        theta_p, H_a, H_p_inv = self._constraint_terms(q_a)
+        return theta_p, -H_p_inv @ H_a
 
     def passive_jacobian_rate(self, q_a, v_a) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(theta_p, J, Jdot) at the state (q_a, v_a):
         ``Jdot = -(dH/dp)^-1 (d/dt(dH/da) + d/dt(dH/dp) J)`` along the closed-chain motion."""
-        theta_p, J = self.passive_jacobian(q_a)
+        theta_p, H_a, H_p_inv = self._constraint_terms(q_a)
+        J = -H_p_inv @ H_a
         a1, a2 = float(q_a[0]), float(q_a[1])
         p1, p2 = float(theta_p[0]), float(theta_p[1])
         v1, v2 = float(v_a[0]), float(v_a[1])
         pd1, pd2 = J @ np.array([v1, v2])
         g = self.kinematics.geometry
-        hp00, hp01 = -g.l12 * math.sin(p1), g.l22 * math.sin(p2)
-        hp10, hp11 = g.l12 * math.cos(p1), -g.l22 * math.cos(p2)
-        det = hp00 * hp11 - hp01 * hp10
-        hp_inv = np.array([[hp11, -hp01], [-hp10, hp00]]) / det
         ha_dot = np.array(
             [
                 [-g.l11 * math.cos(a1) * v1, g.l21 * math.cos(a2) * v2],
@@ -101,7 +106,7 @@ class FiveBarClosedForm:
                 [-g.l12 * math.sin(p1) * pd1, g.l22 * math.sin(p2) * pd2],
             ]
         )
-        return theta_p, J, -hp_inv @ (ha_dot + hp_dot @ J)
+        return theta_p, J, -H_p_inv @ (ha_dot + hp_dot @ J)
 
     def chain_terms(self, q_a, v_a) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(q_O, Psi, Psidot) in the plant's layout at the state (q_a, v_a): the closed chain's
