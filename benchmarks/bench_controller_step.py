@@ -71,6 +71,7 @@ from pathlib import Path
 
 import numpy as np
 
+from drake_rbfn.controller import ControllerStepper
 from drake_rbfn.diagram import build_controller
 from drake_rbfn.scenario import load_scenario
 from drake_rbfn.simulate import simulate
@@ -93,7 +94,6 @@ PERIOD_S = 1e-3  # s, the controller's sample period (1 kHz)
 TARGETS_US = {"fivebar": 250.0}  # us, p99 of a control step, by mechanism
 DEFAULT_TARGET_US = 1000.0  # us: every mechanism's controllers (one period at 1 kHz)
 
-INPUTS = ("measured_position", "measured_velocity")
 CLOCKS = ("wall", "cpu")  # time.perf_counter_ns, time.thread_time_ns
 
 
@@ -136,19 +136,14 @@ def replay(recorded: dict) -> dict:
         return tabulate(self, b)
 
     s = recorded["scenario"]
-    handles = build_controller(s)
-    diagram = handles.diagram
-    context = diagram.CreateDefaultContext()
-    handles.set_initial_state(context, recorded["q_a"][0])
-    data = {"measured_position": recorded["q_a"], "measured_velocity": recorded["v_a"]}
-    fixed = [(diagram.GetInputPort(name).FixValue(context, data[name][0]), data[name])
-             for name in INPUTS if diagram.HasInputPort(name)]
-    torque = diagram.GetOutputPort("torque_command")
-    steps = len(recorded["q_a"])
+    stepper = ControllerStepper(build_controller(s), recorded["q_a"][0])
+    q_a, v_a = recorded["q_a"], recorded["v_a"]
+    steps = len(q_a)
     wall, cpu = np.empty(steps), np.empty(steps)
-    taus = np.empty((steps, torque.size()))
+    taus = np.empty((steps, stepper.num_active))
     tabulated = np.zeros(steps, dtype=bool)
     clock, cpu_clock = time.perf_counter_ns, time.thread_time_ns
+    step = stepper.step
     DesiredMotion._tabulate = counted
     try:
         gc.collect()  # a collection owed by the setup does not land in the loop
@@ -156,11 +151,7 @@ def replay(recorded: dict) -> dict:
             before = len(batches)
             cpu_start = cpu_clock()
             start = clock()
-            context.SetTime(k * PERIOD_S)
-            for value, series in fixed:
-                value.GetMutableData().get_mutable_value().SetFromVector(series[k])
-            tau = torque.Eval(context)
-            context.SetDiscreteState(diagram.EvalUniquePeriodicDiscreteUpdate(context))
+            tau = step(k * PERIOD_S, q_a[k], v_a[k])
             wall[k] = clock() - start
             cpu[k] = cpu_clock() - cpu_start
             taus[k] = tau

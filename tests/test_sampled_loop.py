@@ -19,6 +19,7 @@ from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput, Tr
 from pydrake.trajectories import PiecewisePolynomial
 
 from drake_rbfn import build_diagram, load_mechanism, load_scenario, simulate
+from drake_rbfn.controller import ControllerStepper
 from drake_rbfn.diagram import build_controller
 from drake_rbfn.plants import current_loop, initial_state
 from drake_rbfn.station import make_station
@@ -207,6 +208,24 @@ def test_the_controller_alone_on_recorded_measurements_gives_the_loops_torques()
     # the run logs each sample after the plant's update at that time: the plant state, and so
     # the measurement, of the next step; the torques then belong one sample later
     np.testing.assert_allclose(tau[1:], run.tau[1:len(tau)], rtol=0, atol=1e-9)
+
+
+@pytest.mark.parametrize("name", ["circle_full", "circle_slotine_li"])
+def test_the_stepper_driven_by_a_runs_measurements_gives_its_torques(name):
+    """ControllerStepper, one step a sample from the run's log (one row a period, time k T):
+    the torque commands of the closed loop that produced the log, to round-off."""
+    s = short(name, 0.05, sample_period_s=1e-3)
+    s.metric_window_start_s, s.log_period_s = 0.0, 1e-3
+    run = simulate(s)
+    stepper = ControllerStepper(build_controller(s), run.q_a[0])
+    tau = np.array([stepper.step(t, q, v) for t, q, v in zip(run.t, run.q_a, run.v_a,
+                                                               strict=True)])
+    np.testing.assert_allclose(tau, run.tau, rtol=0, atol=1e-12)
+
+
+def test_the_stepper_refuses_a_continuous_controller():
+    with pytest.raises(ValueError, match="continuous"):
+        ControllerStepper(build_controller(short("circle_ctc")), np.zeros(2))
 
 
 def test_sampled_ctc_at_the_plant_step_is_the_continuous_one_bit_for_bit():

@@ -218,3 +218,60 @@ def _velocity_filter(builder, add, port, cutoff_hz, T: float):
     filt = add("velocity_filter", system)
     builder.Connect(port, filt.get_input_port())
     return filt.get_output_port()
+
+
+class ControllerStepper:
+    """Drive a sampled controller Diagram one sample at a time, as a real-time loop does.
+
+    Each :meth:`step` sets the context's time to the sample time, overwrites the
+    measurement inputs in place (``FixedInputPortValue.GetMutableData``: fixed once, then
+    written, which invalidates what depends on them), evaluates ``torque_command`` (the
+    inputs of ``t_k`` and the adaptive state ``x_k``) and then applies the Diagram's one
+    periodic discrete update (``EvalUniquePeriodicDiscreteUpdate``: the adaptive states'
+    forward-Euler step, the holds' and estimators' latches). That is what the closed loop's
+    simulator does with the controller at ``t_k``; ``CalcForcedDiscreteVariableUpdate``
+    would skip the blocks' periodic updates, and a ``Simulator`` advanced a period at a time
+    does the same arithmetic more slowly.
+
+    Args:
+        handles: the controller (:func:`make_controller`, or
+            :func:`drake_rbfn.diagram.build_controller`); its ``sample_period_s`` must be > 0.
+        q_a0: the first measured positions (rad): the velocity estimator starts there, at rest.
+    """
+
+    def __init__(self, handles: ControllerHandles, q_a0):
+        if not handles.sample_period_s > 0:
+            raise ValueError(
+                "ControllerStepper: the controller is continuous (controller.sample_period_s = "
+                "0); expected a sampled controller (sample_period_s > 0 s)"
+            )
+        self.handles = handles
+        self.diagram = diagram = handles.diagram
+        self.period_s = handles.sample_period_s
+        self.context = diagram.CreateDefaultContext()
+        handles.set_initial_state(self.context, np.asarray(q_a0, dtype=float))
+        q_a0 = np.asarray(q_a0, dtype=float)
+        self._position = diagram.GetInputPort("measured_position").FixValue(self.context, q_a0)
+        self.has_velocity_input = diagram.HasInputPort("measured_velocity")
+        self._velocity = (
+            diagram.GetInputPort("measured_velocity").FixValue(self.context, np.zeros_like(q_a0))
+            if self.has_velocity_input else None
+        )
+        self._torque = diagram.GetOutputPort("torque_command")
+        self.num_active = q_a0.size
+
+    def step(self, t: float, q_a, v_a=None) -> np.ndarray:
+        """The torque command (N m) for the measurements of time ``t`` (s), then the update
+        to the next sample. ``v_a`` (rad/s) is required when the controller reads measured
+        velocities (``sensors.velocity: measured``) and ignored otherwise."""
+        context = self.context
+        context.SetTime(t)
+        self._position.GetMutableData().get_mutable_value().SetFromVector(q_a)
+        if self._velocity is not None:
+            if v_a is None:
+                raise ValueError("ControllerStepper.step: this controller reads measured "
+                                 "velocities; expected v_a")
+            self._velocity.GetMutableData().get_mutable_value().SetFromVector(v_a)
+        tau = self._torque.Eval(context).copy()
+        context.SetDiscreteState(self.diagram.EvalUniquePeriodicDiscreteUpdate(context))
+        return tau
