@@ -53,9 +53,9 @@ def test_each_clock_gives_positive_ordered_figures(report):
         assert f["steady_max_us"] <= f["max_us"]
 
 
-def test_the_first_step_tabulates_the_desired_motion(report):
-    # the five-bar's table holds 2000 grid times a batch: one batch in a 6-step replay
-    assert report["cases"]["circle_ctc"]["tabulating_steps"] == 1
+def test_no_step_tabulates_the_desired_motion(report):
+    # the desired motion is tabulated when the controller is built, before the loop
+    assert report["cases"]["circle_ctc"]["tabulating_steps"] == 0
 
 
 def test_the_replay_commands_the_closed_loops_torques(report):

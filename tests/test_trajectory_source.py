@@ -296,10 +296,12 @@ def test_any_mechanism_is_tabulated_on_the_grid(monkeypatch):
 
     monkeypatch.setattr(PathKinematics, "joint_motion", counted)
     monkeypatch.setattr(PathKinematics, "joint_motion_batch", batched)
-    # 50 plant steps: the RBFN controller's RK3 asks for the h/2 grid (101 times: two batches
-    # of 100), the computed-torque controller, with no continuous state, for the plant's steps
-    # (51 times: one batch)
-    for name, tabulated in (("three_rrr_circle_full", 200), ("three_rrr_circle_ctc", 100)):
+    # 50 plant steps, tabulated before the run in one batch: the RBFN controller's RK3 asks
+    # for the h/2 grid (100 intervals: 103 times, the ends and two beyond), the
+    # computed-torque controller, with no continuous state, for the plant's steps (53 times);
+    # before them the path's check solves its 51 samples (1 kHz) as one batch
+    for name, tabulated in (("three_rrr_circle_full", 51 + 103),
+                            ("three_rrr_circle_ctc", 51 + 53)):
         s = load_scenario(name)
         s.duration_s, s.metric_window_start_s = 0.05, 0.0
         calls.update(direct=0, tabulated=0)

@@ -19,8 +19,14 @@ from .diagram import build_diagram
 from .mechanisms.mechanism import Mechanism, load_mechanism
 from .scenario import Scenario, load_scenario, paper_scenarios
 from .simulate import SimulationResult, simulate
-from .studies.sweep import SweepSpec, SweepTable, load_sweep_spec, sweep
-from .studies.tune import TuneSpec, load_tune_spec, tune
+
+# The studies (sweeps, tuning) import matplotlib and more (0.7 s): loaded on first use, so a
+# process that only simulates does not pay for them.
+_LAZY = {
+    "SweepSpec": ".studies.sweep", "SweepTable": ".studies.sweep",
+    "load_sweep_spec": ".studies.sweep", "sweep": ".studies.sweep",
+    "TuneSpec": ".studies.tune", "load_tune_spec": ".studies.tune", "tune": ".studies.tune",
+}
 
 __all__ = [
     "Mechanism",
@@ -54,6 +60,12 @@ _MOVED = {
 
 
 def __getattr__(name: str):
+    if name in _LAZY:
+        import importlib
+
+        value = getattr(importlib.import_module(_LAZY[name], __name__), name)
+        globals()[name] = value
+        return value
     if name in _MOVED:
         raise ImportError(f"drake_rbfn.{name} has moved: use {_MOVED[name]}")
     raise AttributeError(f"module 'drake_rbfn' has no attribute {name!r}")

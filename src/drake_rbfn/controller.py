@@ -106,7 +106,8 @@ def make_controller(
         return SampleAndHold(size, T) if hold == "zero_delay" else ZeroOrderHold(T, size)
 
     source = add("trajectory", TrajectorySource(nominal.kinematics, path,
-                                                grid_period_s=T if T > 0 else grid_period_s))
+                                                grid_period_s=T if T > 0 else grid_period_s,
+                                                duration_s=s.duration_s))
     builder.ExportInput(_fan_out(add, "measured_position", na), "measured_position")
     q_port = systems["measured_position"].get_output_port()
     estimator = None

@@ -36,7 +36,12 @@ import numpy as np
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import JacobianWrtVariable, JointIndex
 
-from .urdf import LoopClosure, inertial_parameters, set_inertial_parameters
+from .urdf import (
+    LoopClosure,
+    inertial_parameters,
+    raw_inertial_parameters,
+    set_inertial_parameters,
+)
 
 VISCOUS_DAMPING_JOINT_TYPES = frozenset(
     {"revolute", "prismatic", "screw", "universal", "ball_rpy", "planar", "rpy_floating"}
@@ -92,11 +97,15 @@ class DynamicsWorkspace:
     evaluation.
     """
 
-    def __init__(self, context):
+    def __init__(self, context, raw_parameters: np.ndarray):
         self.context = context
         self.config: _Configuration | None = None
         # terms of the workspace's user at its last state (e.g. a regressor's), keyed by it
         self.memo: dict = {}
+        # the same parameters for the compiled model: pi = (m, m p, m G) per body (nb x 10)
+        self.raw_parameters = raw_parameters
+        # where the compiled model's closed chain was last (its ChainState), made on first use
+        self.chain_state = None
 
 
 class ActiveJointDynamics:
@@ -130,6 +139,9 @@ class ActiveJointDynamics:
         self.joint_damping = viscous_joint_damping(plant)
         self.plant = plant
         self._default_inertial = inertial_parameters(plant, plant.CreateDefaultContext())
+        self._default_raw = raw_inertial_parameters(self._default_inertial)
+        self._compiled_factory = None
+        self._compiled = None
         self.default_workspace = self.new_workspace()
         n = plant.num_positions()
         self.active_index = np.array(
@@ -167,7 +179,7 @@ class ActiveJointDynamics:
     def new_workspace(self, inertial=None) -> DynamicsWorkspace:
         """A workspace of its own: a default plant context, with ``inertial`` parameters if given
         (:func:`~drake_rbfn.mechanisms.urdf.inertial_parameters` layout)."""
-        workspace = DynamicsWorkspace(self.plant.CreateDefaultContext())
+        workspace = DynamicsWorkspace(self.plant.CreateDefaultContext(), self._default_raw)
         if inertial is not None:
             self.set_workspace_parameters(workspace, inertial)
         return workspace
@@ -180,10 +192,44 @@ class ActiveJointDynamics:
         inertial = np.asarray(inertial, dtype=float)
         if np.array_equal(inertial, self._default_inertial):
             workspace.context = self.plant.CreateDefaultContext()
+            workspace.raw_parameters = self._default_raw
         else:
             set_inertial_parameters(self.plant, workspace.context, inertial)
+            workspace.raw_parameters = raw_inertial_parameters(inertial)
         workspace.config = None
         workspace.memo.clear()
+
+    # ------------------------------------------------------------------ compiled model
+    def attach_compiled(self, factory: Callable[[], object]) -> None:
+        """Give the dynamics a compiled model of the same chain, built by ``factory()`` on
+        first use (a :class:`~drake_rbfn.mechanisms.compiled.CompiledChain`, or None where
+        the kernel does not model the tree): :attr:`compiled`."""
+        self._compiled_factory = factory
+
+    @property
+    def compiled(self):
+        """The compiled model of this chain (the controller's fast path), or None: none
+        attached, or a tree the kernel does not model. The Drake path above is the
+        reference it is checked against (``tests/test_compiled.py``)."""
+        if self._compiled_factory is not None:
+            self._compiled = self._compiled_factory()
+            self._compiled_factory = None
+        return self._compiled
+
+    def compiled_chain_state(self, ws: DynamicsWorkspace):
+        """The compiled model's chain state of workspace ``ws`` (made on first use)."""
+        if ws.chain_state is None:
+            ws.chain_state = self.compiled.new_state()
+        return ws.chain_state
+
+    def compiled_inverse_dynamics(
+        self, q_a, v_a, vdot_ref, v_ref, *, ws: DynamicsWorkspace | None = None
+    ) -> np.ndarray:
+        """:meth:`inverse_dynamics` by the compiled model (requires :attr:`compiled`), with
+        the workspace's parameters, continuing from its chain state."""
+        ws = ws or self.default_workspace
+        return self.compiled.model_torque(q_a, v_a, vdot_ref, v_ref, ws.raw_parameters,
+                                          self.compiled_chain_state(ws))
 
     # ------------------------------------------------------------------ configuration
     def full_positions(self, q_a) -> np.ndarray:

@@ -650,17 +650,20 @@ class PathKinematics:
     Either way the result is the working mode's solution to Newton's tolerance (~1e-14).
     """
 
-    # grid times a trajectory source tabulates at once: each is a Newton solve (~1-2 ms on the
-    # Delta), so a batch is kept short (50 ms of a 1 ms plant's h/2 grid) to waste little
-    # beyond the end of a run
+    # grid times a trajectory source tabulates at once: through MultibodyPlant each is a
+    # Newton solve (~1-2 ms on the Delta), so a batch is kept short (50 ms of a 1 ms plant's
+    # h/2 grid) to waste little beyond the end of a run; the compiled model solves a batch of
+    # 2000 in about 20 ms
     batch_size = 100
 
-    def __init__(self, kinematics: NumericKinematics):
+    def __init__(self, kinematics: NumericKinematics, compiled=None):
         self.numeric = kinematics
         self.coordinates = kinematics.coordinates
         self.num_task = kinematics.num_task
         self._active = kinematics.active_q_index
         self._last: tuple[np.ndarray, np.ndarray] | None = None  # (x, q) of the last solve
+        # () -> the compiled model (CompiledChain) or None: the batches' fast path
+        self._compiled = compiled or (lambda: None)
 
     def _solve(self, x, call):
         x = np.asarray(x, dtype=float)
@@ -717,6 +720,9 @@ class PathKinematics:
             np.asarray(a, dtype=float).reshape(-1, self.num_task) for a in (x, xdot, xddot)
         )
         n, na = len(X), len(self._active)
+        chain = self._compiled() if self.num_task == na else None
+        if chain is not None and n > 0:
+            return self._compiled_batch(chain, X, Xd, Xdd)
         q, v, a = np.zeros((n, na)), np.zeros((n, na)), np.zeros((n, na))
         ok = np.ones(n, dtype=bool)
         for k in range(n):
@@ -725,3 +731,34 @@ class PathKinematics:
             except ValueError:
                 ok[k] = False
         return q, v, a, ok
+
+    def _compiled_batch(self, chain, X, Xd, Xdd):
+        """:meth:`joint_motion_batch` by the compiled model: the rows solved in order, each
+        from the previous solution (the first from the last solve, or from this class's own
+        solve of it), checked against the mechanism's singularity margins."""
+        last = self._last
+        if last is None or last[0].shape != X[0].shape or float(
+            np.max(np.abs(self._task_step(X[0], last[0])))
+        ) > self.numeric.max_task_step:
+            try:
+                self.inverse_positions(X[0])
+            except ValueError:  # the first row is rejected; the kernel starts at the mode
+                self._last = (self.numeric.reference_task.copy(),
+                              self.numeric.reference_positions.copy())
+        x_start, q_start = self._last
+        Q, V, A, type1, type2, ok = chain.path_motion(X, Xd, Xdd, q_start, x_start)
+        ok &= (type1 >= self.numeric.min_type1) & (type2 >= self.numeric.min_type2)
+        good = np.flatnonzero(ok)
+        if good.size:
+            self._last = (X[good[-1]].copy(), Q[good[-1]].copy())
+        q = Q[:, self._active]
+        q[~ok] = 0.0
+        V[~ok] = 0.0
+        A[~ok] = 0.0
+        return q, V, A, ok
+
+    def _task_step(self, x, x0) -> np.ndarray:
+        dx = np.asarray(x, dtype=float) - x0
+        if "phi" in self.coordinates:
+            dx[-1] = (dx[-1] + np.pi) % (2.0 * np.pi) - np.pi
+        return dx

@@ -29,6 +29,7 @@ or ``load_mechanism("path/to/robot.yaml")``. It holds
 
 from __future__ import annotations
 
+import os
 import warnings
 from pathlib import Path
 
@@ -66,6 +67,24 @@ from .urdf import (
 PLANAR_TOLERANCE = 1e-9
 """Largest out-of-plane velocity of a planar task's point, relative to its in-plane one
 (round-off is ~1e-16; a plane off by 1e-3 rad gives ~1e-3)."""
+
+COMPILED_ENVIRONMENT = "DRAKE_RBFN_COMPILED"
+"""Set to ``0`` to keep every mechanism on the Drake path (A/B runs, debugging)."""
+
+
+def compiled_model_enabled() -> bool:
+    """Whether mechanisms get the compiled model (:data:`COMPILED_ENVIRONMENT` unset or
+    not ``0``)."""
+    return os.environ.get(COMPILED_ENVIRONMENT, "1").strip() != "0"
+
+
+def _compiled_chain(plant, loop_closures, numeric):
+    """The compiled model of a chain or None (its tree outside the kernel); the kernel's
+    module (and Numba) is imported only here, when a controller first asks for it."""
+    from .compiled import compiled_chain_or_none
+
+    return compiled_chain_or_none(plant, loop_closures, numeric)
+
 
 CLOSED_FORMS = {"fivebar": fivebar_accelerator}
 """The closed forms a description may name: ``name -> factory(plant, loop_closures,
@@ -280,7 +299,7 @@ class Mechanism:
             passive_positions = self.closed_form.passive_positions
             self._task_of = self.closed_form.end_effector
         else:
-            self.kinematics = PathKinematics(numeric)
+            self.kinematics = PathKinematics(numeric, compiled=lambda: self.dynamics.compiled)
             self.assembly_mode = "reference-mode"
             passive_positions = numeric.passive_positions
             self._task_of = numeric.task_coordinates
@@ -290,6 +309,9 @@ class Mechanism:
             )
         except ValueError as error:  # e.g. a damped joint of a type without a damping model
             raise ValueError(f"{where}: {error}") from None
+        if compiled_model_enabled():
+            self.dynamics.attach_compiled(
+                lambda: _compiled_chain(plant, self.loop_closures, numeric))
 
     @classmethod
     def load(cls, name_or_path: str | Path, *, com_scale: float = 1.0) -> Mechanism:

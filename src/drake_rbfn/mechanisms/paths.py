@@ -302,13 +302,24 @@ def check_path(
     (both ends included). A sample fails when ``kinematics.inverse_kinematics`` (a mechanism's
     path kinematics) rejects it: unreachable in the working mode, or nearer a singularity
     than the mechanism's margins. The message names the time, the point and the reason.
+    Where the kinematics solve batches (``joint_motion_batch``) and the path evaluates many
+    times at once, the samples are solved as one batch first and only those it rejects are
+    tried on their own.
     """
     duration_s = _finite("check_path", "duration_s", duration_s)
     if duration_s < 0.0:
         raise ValueError(f"check_path.duration_s = {duration_s!r}: expected a duration >= 0 s")
     samples_per_s = _finite("check_path", "samples_per_s", samples_per_s, positive=True)
     n = math.ceil(duration_s * samples_per_s)
-    for t in np.linspace(0.0, duration_s, n + 1):
+    times = np.linspace(0.0, duration_s, n + 1)
+    suspects = times
+    if hasattr(kinematics, "joint_motion_batch") and hasattr(path, "evaluate_many"):
+        # one batch (vectorised, or the compiled model's), then each sample it rejects on its
+        # own: the batch also rejects what only the joint velocities cannot follow
+        P, Pd, Pdd = path.evaluate_many(times)
+        ok = kinematics.joint_motion_batch(P, Pd, Pdd)[3]
+        suspects = times[~np.asarray(ok, dtype=bool)]
+    for t in suspects:
         p = path.evaluate(float(t))[0]
         try:
             kinematics.inverse_kinematics(p)

@@ -749,6 +749,48 @@ SYMBOLIC_BUDGET_S = 2.0  # s, estimated symbolic build up to which "auto" takes 
 PROGRESS_AFTER_S = 5.0  # s, a build expected or found to take longer prints progress lines
 
 
+RAW_TO_LUMPED_TOLERANCE = 1e-9
+"""Largest residual of ``Y_raw R = Y_O`` at fresh states, relative to the largest entry of
+``Y_O`` there, for the compiled model's raw regressor to stand for an open-chain route
+(round-off is ~1e-14)."""
+
+
+def raw_to_lumped(open_chain, chain, shape: TreeShape, *, seed: int = 0) -> np.ndarray | None:
+    """``R`` (10 nb x p) with ``Y_raw R = Y_O``: the compiled model's raw regressor onto the
+    parameters of ``open_chain`` (:class:`BodyRegressor`: its base columns; the symbolic
+    route: fitted by least squares over random states at the robot's scales, since
+    ``Y_O L = Y_raw`` with L the lumping of the raw parameters). Checked at as many fresh
+    states (:data:`RAW_TO_LUMPED_TOLERANCE`); None where it misses (a symbolic lumping that
+    is not linear in the raw parameters: the route's own evaluation then serves)."""
+    from .compiled import raw_regressor  # the kernel (Numba) only where a chain has one
+
+    n = open_chain.num_positions
+    nb = chain.num_bodies
+    T = chain.tree.arrays
+
+    def sample(seed_k: int, count: int):
+        rng = np.random.default_rng(seed_k)
+        raw, lumped = [], []
+        for _ in range(count):
+            q, v, a, u = shape.random_state(rng)
+            raw.append(raw_regressor(*T, q, v, a, u, chain.gravity, nb))
+            lumped.append(open_chain(q, v, a, u))
+        return np.vstack(raw), np.vstack(lumped)
+
+    if isinstance(open_chain, BodyRegressor):
+        R = np.zeros((10 * nb, open_chain.num_parameters))
+        R[open_chain.base_columns, np.arange(open_chain.num_parameters)] = 1.0
+    else:
+        count = 2 * (10 * nb // n + 1)
+        Y_raw, Y_O = sample(seed, count)
+        R = np.linalg.lstsq(Y_raw, Y_O, rcond=None)[0]
+    Y_raw, Y_O = sample(seed + 1, 4)
+    scale = float(np.abs(Y_O).max()) or 1.0
+    if float(np.abs(Y_raw @ R - Y_O).max()) > RAW_TO_LUMPED_TOLERANCE * scale:
+        return None
+    return R
+
+
 def print_progress(line: str) -> None:
     """A progress line on stderr (the default ``log`` of :class:`ActiveJointRegressor`)."""
     print(line, file=sys.stderr, flush=True)
@@ -834,6 +876,16 @@ class ActiveJointRegressor:
         self.parameter_names = names
         self.num_parameters = len(names)
         self._eps = float(self.columns.friction_sign_width_rad_s)
+        # the compiled model's raw regressor mapped onto the route's parameters, where the
+        # mechanism has no closed form (whose Psi and Psidot with the route's own
+        # evaluation are as fast); None: the route's own evaluation, below
+        self.compiled = None
+        self._raw_to_lumped = None
+        chain = getattr(dynamics, "compiled", None) if closed_form is None else None
+        if chain is not None:
+            self._raw_to_lumped = raw_to_lumped(self.open_chain, chain, self.shape)
+            if self._raw_to_lumped is not None:
+                self.compiled = chain
 
     def __call__(
         self, q_a, v_a, v_r, vdot_r, *, ws: DynamicsWorkspace | None = None
@@ -843,6 +895,12 @@ class ActiveJointRegressor:
         ``ws``: the dynamics workspace to evaluate in (default: the dynamics' own).
         """
         ws = ws or self.dynamics.default_workspace
+        if self.compiled is not None:
+            Y = self._extra_columns(np.asarray(v_a, dtype=float))
+            Y_raw = self.compiled.raw_chain_regressor(
+                q_a, v_a, v_r, vdot_r, self.dynamics.compiled_chain_state(ws))
+            Y[:, : self.num_inertial] = Y_raw @ self._raw_to_lumped
+            return Y
         psi, q_O, v_O, psi_dot, Y = self._state_terms(q_a, v_a, ws)
         v_r = np.asarray(v_r, dtype=float)
         a_O = psi @ np.asarray(vdot_r, dtype=float)
@@ -873,6 +931,12 @@ class ActiveJointRegressor:
             psi_dot = np.column_stack(
                 [dyn.psi_dot_times(q_a, v_a, e, ws=ws) for e in np.eye(self.num_active)]
             )
+        value = (psi, q_O, psi @ v_a, psi_dot, self._extra_columns(v_a))
+        ws.memo["regressor_state"] = (key, value)
+        return value
+
+    def _extra_columns(self, v_a: np.ndarray) -> np.ndarray:
+        """Y (Na x p) with the friction and bias columns filled, the inertial ones zero."""
         Y = np.zeros((self.num_active, self.num_parameters))
         na, k = self.num_active, self.num_inertial
         if self.columns.friction:
@@ -881,9 +945,7 @@ class ActiveJointRegressor:
             k += 2 * na
         if self.columns.bias:
             Y[:, k : k + na] = np.eye(na)
-        value = (psi, q_O, psi @ v_a, psi_dot, Y)
-        ws.memo["regressor_state"] = (key, value)
-        return value
+        return Y
 
     def theta_of(
         self,

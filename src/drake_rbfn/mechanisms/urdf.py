@@ -424,6 +424,25 @@ def inertial_parameters(plant: MultibodyPlant, context) -> np.ndarray:
     return np.concatenate(rows)
 
 
+def raw_inertial_parameters(inertial) -> np.ndarray:
+    """Each body's raw parameters ``pi = (m, m p, m G)`` (nb x 10: the mass, its first
+    moment and its inertia about the body origin, moments then products, in the body
+    frame; :class:`~drake_rbfn.mechanisms.regressor.BodyRegressor`'s layout) from
+    :func:`inertial_parameters`' vector (m, p_com, the inertia about the COM)."""
+    rows = np.asarray(inertial, dtype=float).reshape(-1, INERTIAL_PARAMETERS_PER_BODY)
+    m, p = rows[:, 0], rows[:, 1:4]
+    out = np.empty_like(rows)
+    out[:, 0] = m
+    out[:, 1:4] = m[:, None] * p
+    # parallel axes: I_o = I_com + m (|p|^2 1 - p p^T)
+    pp = np.einsum("bi,bi->b", p, p)
+    out[:, 4:7] = rows[:, 4:7] + m[:, None] * (pp[:, None] - p * p)
+    out[:, 7] = rows[:, 7] - m * p[:, 0] * p[:, 1]
+    out[:, 8] = rows[:, 8] - m * p[:, 0] * p[:, 2]
+    out[:, 9] = rows[:, 9] - m * p[:, 1] * p[:, 2]
+    return out
+
+
 def inertial_parameter_rows(plant: MultibodyPlant, theta) -> dict[str, np.ndarray]:
     """:func:`inertial_parameters`' vector ``theta`` as one 10-entry row per body name."""
     bodies = _bodies(plant)

@@ -22,11 +22,14 @@ class NominalDynamics(LeafSystem):
     nominal model's), and each Context has its own plant context in a cache entry, so
     contexts never share model state.
 
-    Fast path: a mechanism with a closed form of its dynamics (the five-bar's,
+    Fast paths: a mechanism with a closed form of its dynamics (the five-bar's,
     :meth:`~drake_rbfn.mechanisms.mechanism.Mechanism.closed_form_dynamics`) is evaluated
     through it, in a cache entry per Context built from the ``inertial`` parameter; where the
     closed form does not reproduce the general dynamics for those parameters, the block uses
-    the general path.
+    the general path. Any other mechanism whose tree the compiled kernel models
+    (:mod:`~drake_rbfn.mechanisms.compiled`: revolute, prismatic, universal joints and
+    welds) is evaluated by it, one call a step, with the Context's parameters and a
+    closed-chain state of its own; the general path through MultibodyPlant otherwise.
 
     .. pydrake_system::
 
@@ -56,6 +59,9 @@ class NominalDynamics(LeafSystem):
         self._closed_form = declare_closed_form_dynamics(
             self, nominal, self.inertial_parameter_index
         )
+        # no closed form: the compiled model where the kernel models the tree
+        self._compiled = (nominal.closed_form is None
+                          and nominal.dynamics.compiled is not None)
         na = nominal.dynamics.num_active
         self._q = self.DeclareVectorInputPort("q", na)
         self._v = self.DeclareVectorInputPort("v", na)
@@ -85,6 +91,8 @@ class NominalDynamics(LeafSystem):
         closed = self._closed_form(context)
         if closed is not None:
             tau = closed.inverse_dynamics(*args)
+        elif self._compiled:
+            tau = self._dynamics.compiled_inverse_dynamics(*args, ws=self._workspace(context))
         else:
             tau = self._dynamics.inverse_dynamics(*args, ws=self._workspace(context))
         output.SetFromVector(tau)

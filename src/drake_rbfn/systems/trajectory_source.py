@@ -47,16 +47,20 @@ class TrajectorySource(Diagram):
     :func:`drake_rbfn.mechanisms.paths.check_path` first to catch it before a simulation).
 
     ``grid_period_s``, when given, is the spacing of the times the simulator will ask for
-    (e.g. half the plant step: RK3 evaluates the derivatives at t, t + h/2 and t + h). The
-    exact inverse kinematics is then computed ahead, in batches of ``BATCH`` grid times
-    (``kinematics.joint_motion_batch``: vectorised for the five-bar; time after time from the
-    previous solution for the others, in the shorter ``batch_size`` of
-    :class:`~drake_rbfn.mechanisms.kinematics.PathKinematics`; needs the path's
-    ``evaluate_many``),
-    and a time within 16 ulps of a grid time gets that grid time's values
-    (a difference of ~1e-15 |v_d| rad, i.e. rounding). Any other time, and a grid time the
-    batch rejects, is computed on its own as without the grid, so the values never depend on
-    whether a time was on the grid beyond rounding.
+    (e.g. half the plant step: RK3 evaluates the derivatives at t, t + h/2 and t + h, or
+    the sample period of a sampled controller). The exact inverse kinematics is then
+    computed ahead (``kinematics.joint_motion_batch``: vectorised for the five-bar; time
+    after time from the previous solution for the others, by the compiled model where the
+    mechanism has one; needs the path's ``evaluate_many``), and a time within 16 ulps of a
+    grid time gets that grid time's values (a difference of ~1e-15 |v_d| rad, i.e.
+    rounding). With ``duration_s`` too, every grid time of ``[0, duration_s]`` (and two
+    more) is tabulated at construction, before a run starts, so no step of a real-time loop
+    computes inverse kinematics, and a grid time the kinematics reject is a one-line
+    ``ValueError`` then (the time and the reason). Without it, ``BATCH`` grid times are
+    tabulated at a time as they are asked for (the shorter ``batch_size`` of
+    :class:`~drake_rbfn.mechanisms.kinematics.PathKinematics` through MultibodyPlant). Any
+    other time, and a batch's rejected grid time, is computed on its own as without the grid,
+    so the values never depend on whether a time was on the grid beyond rounding.
 
     Structure: one LeafSystem, :class:`DesiredMotion`, computes all four at a time into one
     output ``[q_d; v_d; vdot_d; p_d]``, which Drake caches per time; a ``Demultiplexer``
@@ -70,9 +74,11 @@ class TrajectorySource(Diagram):
         path: TaskSpacePath,
         *,
         grid_period_s: float | None = None,
+        duration_s: float | None = None,
     ):
         super().__init__()
-        motion = DesiredMotion(kinematics, path, grid_period_s=grid_period_s)
+        motion = DesiredMotion(kinematics, path, grid_period_s=grid_period_s,
+                               duration_s=duration_s)
         builder = DiagramBuilder()
         builder.AddNamedSystem("motion", motion)
         split = builder.AddNamedSystem("split", Demultiplexer(list(motion.sizes)))
@@ -99,6 +105,7 @@ class DesiredMotion(LeafSystem):
         path: TaskSpacePath,
         *,
         grid_period_s: float | None = None,
+        duration_s: float | None = None,
     ):
         super().__init__()
         self._kinematics = kinematics
@@ -127,6 +134,27 @@ class DesiredMotion(LeafSystem):
             self._calc,
             prerequisites_of_calc={self.time_ticket()},
         )
+        self._whole = False  # True: one batch holds every grid time of the run
+        if self._grid_period is not None and duration_s is not None:
+            self._tabulate_run(float(duration_s))
+
+    def _tabulate_run(self, duration_s: float) -> None:
+        """Every grid time of ``[0, duration_s]`` and two beyond it, as one batch; a rejected
+        one is the kinematics' own one-line error, with its time."""
+        if not (math.isfinite(duration_s) and duration_s >= 0):
+            raise ValueError(f"TrajectorySource duration_s = {duration_s!r}: expected >= 0 s")
+        self._batch = int(math.ceil(duration_s / self._grid_period - 1e-9)) + 3
+        rows, ok = self._tabulate(0)
+        if not ok.all():
+            t = float(np.flatnonzero(~ok)[0]) * self._grid_period
+            p, pdot, pddot = self._path.evaluate(t)
+            try:
+                self._kinematics.joint_motion(p, pdot, pddot)
+            except ValueError as error:
+                raise ValueError(f"the desired motion at t = {t:.6g} s: {error}") from None
+            raise ValueError(f"the desired motion at t = {t:.6g} s was rejected by the batch "
+                             "but not on its own (a singularity margin at its edge)")
+        self._whole = True
 
     def _row(self, t: float) -> np.ndarray:
         """[q_d, v_d, vdot_d, p_d] at ``t``: a tabulated row (read-only) or a new array."""
@@ -144,6 +172,8 @@ class DesiredMotion(LeafSystem):
         if k < 0 or abs(t - k * self._grid_period) > 16.0 * math.ulp(t):
             return None
         b, i = divmod(k, self._batch)
+        if self._whole and b > 0:  # beyond the run's table: on its own
+            return None
         batch = self._batches.get(b)
         if batch is None:
             batch = self._tabulate(b)
