@@ -19,6 +19,7 @@ from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput, Tr
 from pydrake.trajectories import PiecewisePolynomial
 
 from drake_rbfn import build_diagram, load_mechanism, load_scenario, simulate
+from drake_rbfn import diagram as diagram_module
 from drake_rbfn.controller import ControllerStepper
 from drake_rbfn.diagram import build_controller
 from drake_rbfn.plants import current_loop, initial_state
@@ -221,6 +222,29 @@ def test_the_stepper_driven_by_a_runs_measurements_gives_its_torques(name):
     tau = np.array([stepper.step(t, q, v) for t, q, v in zip(run.t, run.q_a, run.v_a,
                                                                strict=True)])
     np.testing.assert_allclose(tau, run.tau, rtol=0, atol=1e-12)
+
+
+@pytest.mark.parametrize(("name", "profile", "time_step_s", "expected"), [
+    ("circle_full", None, 1e-3, "none"),  # the plant steps at the sample period
+    ("circle_slotine_li", "hardware", 1e-3, "none"),  # sensors, delay, estimator, drives
+    ("circle_rbfn_tuned", "hardware", 2.5e-4, "zero_delay"),  # four plant steps a sample
+])
+def test_the_loops_holds_are_dropped_only_where_nothing_reads_between_samples(
+        name, profile, time_step_s, expected, monkeypatch):
+    """loop_hold's choice gives the same run, bit for bit, as the zero-delay holds: holds are
+    left out only where every evaluation falls on a sample time (the plant steps at T, the
+    loggers at multiples of it). With four plant steps a sample they must stay: without them
+    the plant would read the torque of the updated adaptive state and of later inputs."""
+    s = load_scenario(name, profile=profile)
+    s.controller.sample_period_s, s.plant.time_step_s = 1e-3, time_step_s
+    s.sensors.position_noise_rad = [1e-5]  # seeded: the same noise in both runs
+    s.duration_s, s.metric_window_start_s = 0.2, 0.1
+    assert diagram_module.loop_hold(s) == expected
+    chosen = simulate(s)
+    monkeypatch.setattr(diagram_module, "loop_hold", lambda scenario: "zero_delay")
+    held = simulate(s)
+    for key in ("q", "v", "tau", "q_a", "v_a"):
+        np.testing.assert_array_equal(getattr(chosen, key), getattr(held, key))
 
 
 def test_the_stepper_refuses_a_continuous_controller():

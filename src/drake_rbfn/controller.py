@@ -25,6 +25,14 @@ integrator stops at each t_k; two holds in series would add a period of delay th
 ``T`` equal to the SAP plant's step, the sampled computed-torque controller is the continuous
 one bit for bit (its inputs change only at the plant's steps anyway).
 
+No holds (``hold="none"``) where nothing evaluates the controller between its sample
+times: stepped one sample at a time (:class:`ControllerStepper`: the inputs are the sample's,
+the torque is read once), and beside a SAP plant that steps at ``T`` whose loggers sample at
+multiples of ``T`` (:func:`drake_rbfn.diagram.build_diagram` checks it). Every evaluation
+then happens at a sample time, before that time's updates, where a hold outputs its live
+input: the same values, bit for bit, without the holds' Python callbacks
+(``tests/test_sampled_loop.py``).
+
 Ports:
     measured_position (Na): rad.
     measured_velocity (Na): rad/s (absent with ``sensors.velocity: difference``).
@@ -57,7 +65,7 @@ from .systems.slotine_li import SlotineLiController
 from .systems.trajectory_source import TrajectorySource
 from .systems.velocity_estimator import filter_gains, velocity_estimator
 
-HOLDS = ("zero_delay", "zoh")
+HOLDS = ("zero_delay", "zoh", "none")
 
 
 @dataclass
@@ -88,7 +96,8 @@ def make_controller(
 ) -> ControllerHandles:
     """The controller of ``scenario`` with the ``nominal`` model (a Mechanism) tracking
     ``path``. ``hold``: ``"zero_delay"`` beside a discrete plant, ``"zoh"`` beside a
-    continuous one (module docstring); ``grid_period_s``: the times the simulator will ask
+    continuous one, ``"none"`` where nothing reads the controller but at its sample times
+    (module docstring); ``grid_period_s``: the times the simulator will ask
     the desired motion for, tabulated ahead (:class:`TrajectorySource`)."""
     if hold not in HOLDS:
         raise ValueError(f"hold = {hold!r}: expected one of {HOLDS}")
@@ -177,7 +186,7 @@ def make_controller(
     for k, port in enumerate(torque_parts.values()):
         builder.Connect(port, torque.get_input_port(k))
     out = torque.get_output_port()
-    if T > 0:
+    if T > 0 and hold != "none":
         output_hold = add("output_hold", make_hold(na))
         builder.Connect(out, output_hold.get_input_port())
         out = output_hold.get_output_port()
@@ -260,6 +269,8 @@ class ControllerStepper:
         )
         self._torque = diagram.GetOutputPort("torque_command")
         self.num_active = q_a0.size
+        # a controller with no discrete state (computed torque on ideal sensors) has no update
+        self._updates = diagram.GetUniquePeriodicDiscreteUpdateAttribute() is not None
 
     def step(self, t: float, q_a, v_a=None) -> np.ndarray:
         """The torque command (N m) for the measurements of time ``t`` (s), then the update
@@ -273,6 +284,7 @@ class ControllerStepper:
                 raise ValueError("ControllerStepper.step: this controller reads measured "
                                  "velocities; expected v_a")
             self._velocity.GetMutableData().get_mutable_value().SetFromVector(v_a)
-        tau = self._torque.Eval(context).copy()
-        context.SetDiscreteState(self.diagram.EvalUniquePeriodicDiscreteUpdate(context))
+        tau = self._torque.Eval(context)
+        if self._updates:
+            context.SetDiscreteState(self.diagram.EvalUniquePeriodicDiscreteUpdate(context))
         return tau

@@ -204,10 +204,34 @@ def check_log_memory(s: Scenario, mechanism: Mechanism, budget_bytes: float | No
         )
 
 
+def loop_hold(s: Scenario) -> str:
+    """The controller's holds in the closed loop (:func:`~drake_rbfn.controller.make_controller`):
+    none where every evaluation of the controller falls on its sample times (a SAP plant
+    stepping at the sample period, loggers at multiples of it), else a zero-delay hold beside
+    the SAP plant and a zero-order hold beside the continuous one."""
+    T = s.controller.sample_period_s
+    if s.plant.kind != "sap":
+        return "zoh"
+    if T > 0 and all(_multiple(p, T) for p in (s.plant.time_step_s, s.log_period_s,
+                                                s.parameter_log_period_s)) and _multiple(
+            T, s.plant.time_step_s):
+        return "none"
+    return "zero_delay"
+
+
+def _multiple(period: float, base: float) -> bool:
+    """Whether ``period`` is a whole multiple of ``base`` (to 1e-9 of it)."""
+    k = round(period / base)
+    return k >= 1 and abs(period - k * base) <= 1e-9 * base
+
+
 def build_controller(scenario: Scenario, *, hold: str | None = None) -> ControllerHandles:
     """The controller Diagram of ``scenario`` alone (its nominal model and desired path), to
-    drive from recorded or live measurements (:func:`drake_rbfn.controller.make_controller`;
-    ``hold`` default: the one its plant kind calls for)."""
+    drive from recorded or live measurements (:func:`drake_rbfn.controller.make_controller`).
+
+    ``hold`` default: none for a sampled controller (driven one sample at a time, e.g. by
+    :class:`~drake_rbfn.controller.ControllerStepper`, nothing reads it between samples),
+    else the one its plant kind calls for."""
     s = scenario
     description, description_file = resolve_mechanism(s.mechanism)
     validate_scenario(s, description)
@@ -217,7 +241,9 @@ def build_controller(scenario: Scenario, *, hold: str | None = None) -> Controll
         points = [s.initial_point_m] + [path.evaluate(t)[0]
                                         for t in np.linspace(0, s.duration_s, 101)]
         s = designed_gains(s, nominal, points)
-    hold = hold or ("zero_delay" if s.plant.kind == "sap" else "zoh")
+    if hold is None:
+        hold = ("none" if s.controller.sample_period_s > 0 else
+                "zero_delay" if s.plant.kind == "sap" else "zoh")
     return make_controller(s, nominal, path, hold=hold)
 
 
@@ -262,7 +288,7 @@ def build_diagram(scenario: Scenario, *, meshcat=None) -> DiagramHandles:
         grid = s.plant.time_step_s if c.kind == "ctc" else s.plant.time_step_s / 2
     station = make_station(true_model, s, sample_period_s=c.sample_period_s)
     controller = make_controller(s, nominal_model, path, grid_period_s=grid,
-                                 hold="zero_delay" if s.plant.kind == "sap" else "zoh")
+                                 hold=loop_hold(s))
     builder = DiagramBuilder()
     builder.AddSystem(station.diagram)
     builder.AddSystem(controller.diagram)
