@@ -271,6 +271,15 @@ class ControllerStepper:
         self.num_active = q_a0.size
         # a controller with no discrete state (computed torque on ideal sensors) has no update
         self._updates = diagram.GetUniquePeriodicDiscreteUpdateAttribute() is not None
+        # Warm-up: the Context's own model workspaces and caches are made on its first
+        # evaluation (milliseconds: a plant context, a closed form checked for its
+        # parameters), so the first real step would miss its deadline. The torque at t = 0
+        # with the first measurements makes them now; no state changes (the update is not
+        # applied), and the first step recomputes that torque from the same inputs. The update
+        # is evaluated too, and discarded.
+        self._torque.Eval(self.context)
+        if self._updates:
+            diagram.EvalUniquePeriodicDiscreteUpdate(self.context)
 
     def step(self, t: float, q_a, v_a=None) -> np.ndarray:
         """The torque command (N m) for the measurements of time ``t`` (s), then the update
