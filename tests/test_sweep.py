@@ -158,7 +158,8 @@ grid:
         ("[{path: plant.com_scale, range: {start: 0, stop: 1, num: 3, spacing: log}}]",
          "a log range needs start and stop > 0"),
         ("[{path: plant.com_scale}]", "no values"),
-        ("[{path: plant.com_scale, value: [1.0]}]", "were unknown to the schema"),
+        ("[{path: plant.com_scale, value: [1.0]}]", "grid[0].value is not a key of grid[0] "
+         "(expected path, values, range, relative, zip_with)"),
         ("[{path: plant.com_scale, values: [1.0]}]\nplot: {y: ee_rms}",
          "plot.y = 'ee_rms': expected a column of the results"),
     ],

@@ -21,10 +21,15 @@ from pathlib import Path
 
 import numpy as np
 import yaml
-from pydrake.common.yaml import yaml_dump_typed, yaml_load_typed
+from pydrake.common.yaml import yaml_dump_typed
 from pydrake.systems.analysis import SimulatorConfig
 
-from .mechanisms.description import MechanismDescription, load_description
+from .mechanisms.description import (
+    MechanismDescription,
+    load_description,
+    load_typed,
+    yaml_syntax,
+)
 from .plants import PLANT_KINDS, ActuatorConfig, DisturbanceConfig, FrictionConfig
 from .station import SensorsConfig
 from .systems.rbfn_bank import RbfnConfig
@@ -203,13 +208,13 @@ def apply_profile(scenario: Scenario, profile: str | Path) -> Scenario:
         names = ", ".join(sorted(p.stem for p in profile_dir().glob("*.yaml")))
         raise ValueError(f"profile {name!r} not found: expected a YAML path or one of {names}")
     try:
-        loaded = yaml_load_typed(schema=Scenario, filename=str(path),
-                                 defaults=scenario_from_yaml(scenario_to_yaml(scenario),
-                                                             validate=False))
+        loaded = load_typed(Scenario, path=path, root="a profile",
+                            defaults=scenario_from_yaml(scenario_to_yaml(scenario),
+                                                        validate=False))
     except yaml.YAMLError as error:
-        raise ValueError(f"{path}: {_yaml_syntax(error)}") from None
-    except (RuntimeError, ValueError, TypeError) as error:
-        raise ValueError(f"{path.name}: {' '.join(str(error).split())}") from None
+        raise ValueError(f"{path}: {yaml_syntax(error)}") from None
+    except ValueError as error:
+        raise ValueError(f"{path.name}: {error}") from None
     loaded.profile = path.stem
     return loaded
 
@@ -263,27 +268,13 @@ def load_named_yaml(schema, name_or_path, folder: Path, what: str, *, text: str 
             path = candidate
         if not path.exists():
             raise ValueError(f"{what} file {str(path)!r} does not exist")
-    source = {"data": text} if text is not None else {"filename": str(path)}
     try:
-        loaded = yaml_load_typed(schema=schema, defaults=schema(), **source)
+        loaded = load_typed(schema, path=path, text=text, root=f"a {what}")
     except yaml.YAMLError as error:  # a syntax error (pydrake reads the YAML with PyYAML)
-        raise ValueError(f"{path or 'YAML text'}: {_yaml_syntax(error)}") from None
-    except (RuntimeError, ValueError, TypeError) as error:
-        message = " ".join(str(error).split())
-        raise ValueError(f"{path.name}: {message}" if path else message) from None
+        raise ValueError(f"{path or 'YAML text'}: {yaml_syntax(error)}") from None
+    except ValueError as error:
+        raise ValueError(f"{path.name}: {error}" if path else str(error)) from None
     return loaded, path
-
-
-def _yaml_syntax(error: yaml.YAMLError) -> str:
-    """A YAML syntax error as one line: where, what, and what it was in."""
-    mark = getattr(error, "problem_mark", None)
-    if mark is None:
-        return "YAML syntax error: " + " ".join(str(error).split())
-    text = f"YAML syntax error at line {mark.line + 1}, column {mark.column + 1}: {error.problem}"
-    context, start = getattr(error, "context", None), getattr(error, "context_mark", None)
-    if context and start is not None:
-        text += f" ({context} from line {start.line + 1}, column {start.column + 1})"
-    return text
 
 
 def scenario_to_yaml(scenario: Scenario) -> str:
@@ -353,15 +344,38 @@ def resolve_mechanism(mechanism: str) -> tuple[MechanismDescription, Path]:
         raise ValueError(f"mechanism = {str(mechanism)!r}: {error}") from None
 
 
+PER_JOINT_FIELDS = (
+    "controller.Kp", "controller.Kv", "controller.Lambda", "controller.K",
+    "controller.rbfn.learning_rate_weights", "controller.rbfn.learning_rate_centres",
+    "controller.rbfn.learning_rate_sigmas", "plant.disturbance.magnitude_Nm",
+)
+"""The per-joint lists that :func:`validate_scenario` fills from one value (the sensors' and
+actuators' lists take one value for all joints where they are used)."""
+
+
+def _one_value_for_all_joints(s: Scenario, na: int) -> None:
+    for path in PER_JOINT_FIELDS:
+        *parents, name = path.split(".")
+        owner = s
+        for part in parents:
+            owner = getattr(owner, part)
+        value = getattr(owner, name)
+        if len(value) == 1 and na > 1:
+            setattr(owner, name, list(value) * na)
+
+
 def validate_scenario(s: Scenario, mechanism: MechanismDescription | None = None) -> None:
     """Check every field's range (not yet the path against the workspace: see diagram).
 
     Sizes follow the mechanism (its ``description``, read from ``s.mechanism`` unless given):
     gains, friction-free per-joint lists and the disturbance have one value per actuated
-    joint (Na), points one per task coordinate.
+    joint (Na), points one per task coordinate. A per-joint list of one value
+    (:data:`PER_JOINT_FIELDS`; a number in the file is such a list) is made that value for
+    every joint first, in place.
     """
     description = mechanism if mechanism is not None else resolve_mechanism(s.mechanism)[0]
     na, coordinates = len(description.active_joints), tuple(description.task.coordinates)
+    _one_value_for_all_joints(s, na)
     nt = len(coordinates)
     of_task = "" if s.mechanism == "fivebar" else f" ({', '.join(coordinates)})"
     if s.trajectory.kind not in TRAJECTORY_KINDS:
@@ -451,8 +465,8 @@ def validate_scenario(s: Scenario, mechanism: MechanismDescription | None = None
         _positive(getattr(c, name), f"controller.{name}")
         if len(getattr(c, name)) != na:
             raise ValueError(
-                f"controller.{name} = {getattr(c, name)!r}: expected {na} values (one per "
-                f"actuated joint of {s.mechanism})"
+                f"controller.{name} = {getattr(c, name)!r}: expected one value or {na} (one "
+                f"per actuated joint of {s.mechanism})"
             )
     if c.kind in ("rbfn_weights", "rbfn_full"):
         try:
@@ -480,7 +494,8 @@ def validate_scenario(s: Scenario, mechanism: MechanismDescription | None = None
         if not (np.isfinite(value) and value >= 0):
             raise ValueError(f"plant.friction.{name} = {value!r}: expected a finite value >= 0")
     _positive(f.sign_width_rad_s, "plant.friction.sign_width_rad_s")
-    _sized(p.disturbance.magnitude_Nm, na, "plant.disturbance.magnitude_Nm")
+    _sized(p.disturbance.magnitude_Nm, na, "plant.disturbance.magnitude_Nm",
+           " (or one for all joints)")
     if not np.isfinite(p.disturbance.start_time_s):
         raise ValueError(
             f"plant.disturbance.start_time_s = {p.disturbance.start_time_s!r}: not finite"

@@ -275,7 +275,8 @@ class RbfnConfig:
             rates = np.asarray(value, dtype=float)
             if rates.shape != (num_joints,):
                 raise ValueError(
-                    f"RbfnConfig {name} = {value!r}: expected {num_joints} values (one a joint)"
+                    f"RbfnConfig {name} = {value!r}: expected {num_joints} values (one a joint; "
+                    "a scenario's one value is for all joints)"
                 )
             if not np.all(np.isfinite(rates)) or np.any(rates < 0):
                 raise ValueError(f"RbfnConfig {name} = {value!r}: expected finite values >= 0")
