@@ -1,15 +1,19 @@
 """Input handling of the command line and the library: YAML syntax errors, a plant step above
 the explicit friction step's limit, runs that blow up mid-simulation, worker counts < 1."""
 
+import io
 import math
 import pickle
 import re
 import subprocess
 import sys
+import warnings
 
 import numpy as np
 import pytest
+import yaml
 
+import robots
 from drake_rbfn import cli, load_mechanism, load_scenario, load_sweep_spec, simulate
 from drake_rbfn.diagram import build_diagram
 from drake_rbfn.plants import DisturbanceConfig, FrictionConfig
@@ -208,3 +212,181 @@ def test_worker_counts_below_one_are_refused(command, expected, tmp_path, capsys
     assert capsys.readouterr().err.splitlines() == [f"drake-rbfn: error: {expected}"]
     assert not out.exists()  # nothing ran
 
+
+
+# ------------------------------------------------------------------- the bad-input list
+# Every bad input a user may give, run as the command line runs it: one line on stderr naming
+# the field (or option), the value and what was expected, exit status 2, nothing written.
+# Each entry: (files to write: name -> text, the command, a regular expression of the line
+# after "drake-rbfn: error: "). {tmp} in a command or a file is the test's folder.
+SCENARIO = "circle_ctc.yaml"  # a copy of the packaged scenario, then the bad line
+BAD_INPUTS = [
+    # a string where a number is expected: the field, not Python's float()
+    ({"case.yaml": "sensors: {position_noise_rad: lots}\n"}, ["simulate", "case.yaml"],
+     r"case\.yaml: sensors\.position_noise_rad = 'lots': expected a number or a list of "
+     r"numbers$"),
+    ({"case.yaml": "duration_s: ten\n"}, ["simulate", "case.yaml"],
+     r"case\.yaml: duration_s = 'ten': expected a number$"),
+    ({"case.yaml": "controller: ctc\n"}, ["simulate", "case.yaml"],
+     r"case\.yaml: controller = 'ctc': expected a mapping of keys$"),
+    ({"case.yaml": "controler: {kind: ctc}\n"}, ["simulate", "case.yaml"],
+     r"case\.yaml: controler is not a key of a scenario \(expected name, profile, mechanism, "
+     r"trajectory, .*\)$"),
+    ({"case.yaml": "sensors: {delay_samples: 1.5}\n"}, ["simulate", "case.yaml"],
+     r"case\.yaml: sensors\.delay_samples = 1\.5: expected an integer$"),
+    ({"case.yaml": "controller: {rbfn: {bias_unit: 3}}\n"}, ["simulate", "case.yaml"],
+     r"case\.yaml: controller\.rbfn\.bias_unit = 3: expected true or false$"),
+    # per-joint fields: one value for all joints, or one per joint; else said in one line
+    ({"case.yaml": "controller: {Kp: [1.0, 2.0, 3.0]}\n"}, ["simulate", "case.yaml"],
+     r"controller\.Kp = \[1\.0, 2\.0, 3\.0\]: expected one value or 2 \(one per actuated "
+     r"joint of fivebar\)$"),
+    ({"case.yaml": "actuators: {torque_limit_Nm: -1}\n"}, ["simulate", "case.yaml"],
+     r"actuators\.torque_limit_Nm = \[-1\.0\]: expected one value or 2 \(one per actuated "
+     r"joint\), each > 0 \(\.inf for no limit; empty: the URDF's\)$"),
+    ({"case.yaml": "plant: {disturbance: {magnitude_Nm: [1, 2, 3]}}\n"},
+     ["simulate", "case.yaml"],
+     r"plant\.disturbance\.magnitude_Nm = \[1\.0, 2\.0, 3\.0\]: expected two finite numbers "
+     r"\(or one for all joints\)$"),
+    ({"case.yaml": "sensors: {velocity_filter_hz: [-5]}\n"}, ["simulate", "case.yaml"],
+     r"sensors\.velocity_filter_hz = \[-5\.0\]: expected one value or 2 \(one per active "
+     r"joint\), each >= 0$"),
+    # periods
+    ({"case.yaml": "controller: {sample_period_s: 0.0015}\n"}, ["simulate", "case.yaml"],
+     r"controller\.sample_period_s = 0\.0015 s: expected a multiple of the SAP plant's step "
+     r"plant\.time_step_s = 0\.001 s$"),
+    ({"case.yaml": "log_period_s: 0\n"}, ["simulate", "case.yaml"],
+     r"log_period_s = 0\.0: expected finite value\(s\) > 0$"),
+    # names and files
+    ({}, ["simulate", "circle_fulll"],
+     r"scenario 'circle_fulll' not found: expected a YAML path or one of .*circle_full.*$"),
+    ({}, ["simulate", "circle_ctc", "--profile", "hardwar"],
+     r"profile 'hardwar' not found: expected a YAML path or one of hardware$"),
+    ({"fast.yaml": "actuators: {torque_limt_Nm: 5}\n"},
+     ["simulate", "circle_ctc", "--profile", "fast.yaml"],
+     r"fast\.yaml: actuators\.torque_limt_Nm is not a key of actuators \(expected "
+     r"torque_limit_Nm, bandwidth_hz\)$"),
+    ({}, ["compare", "--tuned", "{tmp}/MISSING_DIR"],
+     r"--tuned .*MISSING_DIR: the folder does not exist: expected the --out folder of a "
+     r"finished drake-rbfn tune \(with best\.yaml and tuning\.json\)$"),
+    ({}, ["compare", "--cases", "circle_ctc,nosuch"],
+     r"scenario 'nosuch' not found: expected a YAML path or one of .*$"),
+    # specs
+    ({"spec.yaml": "bases: [circle_ctc]\ngrid: [{path: plant.com_scale, values: [fast]}]\n"},
+     ["sweep", "spec.yaml", "--dry-run"],
+     r"plant\.com_scale = 'fast': expected float.*$"),
+    ({"spec.yaml": "base: circle_ctc\nparameters: [{path: controller.Kp, low: 2, high: 1}]\n"},
+     ["tune", "spec.yaml"], r".*controller\.Kp.* low < high.*$"),
+    # mechanism init
+    ({"broken.urdf": "<robot name='x'><link name='a'></robot>"},
+     ["mechanism", "init", "broken.urdf", "--active", "a1,a2", "--task", "a"],
+     r"broken\.urdf: Drake cannot parse it: .*$"),
+    ({}, ["mechanism", "init", "{foreign}", "--active", "motor_left,motr", "--task", "rod_left"],
+     r"--active names 'motr', not a moving joint of foreign_fivebar\.urdf \(joints: .*\)$"),
+    ({}, ["mechanism", "init", "{foreign}", "--active", "motor_left,motor_right", "--task",
+          "rod"], r"--task names body 'rod', not a link of foreign_fivebar\.urdf \(links: .*\)$"),
+]
+
+
+def _type_errors():
+    """One wrong-typed value for every field of the scenario, sweep-spec and tuning-spec
+    schemas, so the list grows with each field added: (files, command, expected line)."""
+    from drake_rbfn.mechanisms.description import _fields
+    from drake_rbfn.scenario import Scenario
+    from drake_rbfn.studies.sweep.spec import SweepSpec
+    from drake_rbfn.studies.tune import TuneSpec
+
+    wrong = {float: "lots", int: 1.5, bool: 3, str: [1, 2]}
+
+    def leaves(schema, where=""):
+        for key, kind in _fields(schema).items():
+            name = f"{where}.{key}" if where else key
+            if _fields(kind) is not None:
+                yield from leaves(kind, name)
+            else:
+                yield name, kind
+
+    cases = []
+    for schema, command in ((Scenario, ["simulate"]), (SweepSpec, ["sweep"]),
+                            (TuneSpec, ["tune"])):
+        for name, kind in leaves(schema):
+            value = wrong.get(kind, "lots")  # a list: a string is no list
+            data = value
+            for part in reversed(name.split(".")):
+                data = {part: data}
+            cases.append(({"typed.yaml": yaml.safe_dump(data)}, [*command, "typed.yaml"],
+                          f"typed\\.yaml: {re.escape(name)} = {re.escape(repr(value))}: "
+                          "expected .+$"))
+    return cases
+
+
+@pytest.mark.parametrize(("files", "command", "line"), BAD_INPUTS + _type_errors(),
+                         ids=lambda v: None)
+def test_every_bad_input_is_one_line_naming_field_value_and_expectation(
+        files, command, line, tmp_path, capsys, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    for name, text in files.items():
+        (tmp_path / name).write_text(text)
+    argv = [c.replace("{tmp}", str(tmp_path)).replace(
+        "{foreign}", str(robots.FOREIGN_FIVEBAR)) for c in command]
+    if argv[0] in ("sweep", "tune", "compare"):
+        argv += ["--out", str(tmp_path / "out")]
+    if argv[0] == "simulate":  # were it to run after all: briefly
+        argv += ["--duration", "0.01", "--out", str(tmp_path / "out")]
+    assert cli.main(argv) == 2
+    captured = capsys.readouterr()
+    err = captured.err.splitlines()
+    assert len(err) == 1, err
+    assert err[0].startswith("drake-rbfn: error: "), err[0]
+    assert re.match(line, err[0].removeprefix("drake-rbfn: error: ")), err[0]
+    assert not (tmp_path / "out").exists()  # nothing ran, nothing written
+
+
+# ---------------------------------------------------------------- warnings, one line each
+def test_warnings_are_one_line_each_and_repeats_are_grouped():
+    """Whitespace collapsed, the category named when it is not UserWarning, a repeat not
+    printed again; two warnings that differ only at their end are two."""
+    from drake_rbfn.simulate import TorqueSaturationWarning
+
+    stream = io.StringIO()
+    long = "robot.urdf: 5 visuals not found: link 'a' mesh meshes/a.stl, link 'b' mesh "
+    saturated = "case: the torque saturated"
+    with cli.WarningLines(stream):
+        for message, category in [
+            *[(long + "meshes/b.stl", UserWarning)] * 3,
+            (long + "meshes/c.stl", UserWarning),
+            ("a second,\n    distinct warning", UserWarning),
+            (saturated, TorqueSaturationWarning), (saturated, TorqueSaturationWarning),
+            (saturated, UserWarning),  # another category: another warning
+        ]:
+            warnings.warn(message, category, stacklevel=1)
+    assert stream.getvalue().splitlines() == [
+        f"warning: {long}meshes/b.stl",
+        f"warning: {long}meshes/c.stl",
+        "warning: a second, distinct warning",
+        "warning: TorqueSaturationWarning: case: the torque saturated",
+        "warning: case: the torque saturated",
+    ]
+    with warnings.catch_warnings(record=True) as caught:  # the filters are restored
+        warnings.simplefilter("always")
+        warnings.warn("after", stacklevel=1)
+    assert [str(w.message) for w in caught] == ["after"]
+
+
+def test_a_run_s_warnings_are_lines_not_python_s_two(tmp_path, capsys):
+    """A robot whose four visual meshes are missing and whose torque saturates (1 N m; the
+    circle's start needs ~19 N m): 0.05 s print two warning lines, no line of source."""
+    urdf = re.sub(r'<box size="[^"]*"/>', lambda m: '<mesh filename="meshes/part.stl"/>',
+                  robots.FIVEBAR_URDF)
+    description = robots.write_robot(tmp_path, "meshless", urdf, robots.FIVEBAR_YAML)
+    case = _write(tmp_path, f"mechanism: {description}\nduration_s: 0.05\n"
+                  "metric_window_start_s: 0.0\nactuators: {torque_limit_Nm: 1}\n"
+                  "plant: {friction: {coulomb_Nm: 0.3, viscous_Nms: 2.2}, "
+                  "disturbance: {magnitude_Nm: 1.0}}\n")
+    assert cli.main(["simulate", str(case), "--out", str(tmp_path / "out")]) == 0
+    err = capsys.readouterr().err.splitlines()
+    assert len(err) == 2, err
+    assert re.fullmatch(r"warning: meshless\.urdf: 4 visuals not found: link 'link11' mesh "
+                        r"meshes/part\.stl, .*, link 'link22' mesh meshes/part\.stl \('.*"
+                        r"part\.stl' does not exist\); those visuals are dropped", err[0]), err[0]
+    assert err[1].startswith("warning: TorqueSaturationWarning: case: the torque saturated on "
+                             "a1 "), err[1]

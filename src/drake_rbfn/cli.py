@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import sys
 import time
+import warnings
 from pathlib import Path
 
 
@@ -537,9 +538,48 @@ def make_parser() -> argparse.ArgumentParser:
     return parser
 
 
+class WarningLines:
+    """Python warnings printed as the command line prints them: one line each on ``stream``
+    (default stderr), ``warning: MESSAGE`` (``warning: CATEGORY: MESSAGE`` for a category
+    other than ``UserWarning``), its whitespace collapsed; a warning already printed is not
+    printed again (a mechanism loaded twice, as the true and the nominal model, or a run
+    repeated, warns once).
+
+    A context manager around a command: inside it every ``UserWarning`` reaches :meth:`show`
+    (not only the first from each place in the code); the filters are restored after.
+    """
+
+    def __init__(self, stream=None):
+        self.stream = stream
+        self.printed: set[str] = set()
+
+    def show(self, message, category, filename, lineno, file=None, line=None) -> None:
+        text = " ".join(str(message).split())
+        if category is not UserWarning:
+            text = f"{category.__name__}: {text}"
+        if text not in self.printed:
+            self.printed.add(text)
+            print(f"warning: {text}", file=self.stream or sys.stderr, flush=True)
+
+    def __enter__(self):
+        self._catcher = warnings.catch_warnings()
+        self._catcher.__enter__()
+        warnings.simplefilter("always", UserWarning)
+        warnings.showwarning = self.show
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self._catcher.__exit__(*exc)
+
+
 def main(argv: list[str] | None = None) -> int:
     args = make_parser().parse_args(argv)
     args.argv = list(sys.argv[1:] if argv is None else argv)[2:]  # after "mechanism init"
+    with WarningLines():
+        return _run(args)
+
+
+def _run(args) -> int:
     try:
         return args.func(args)
     except ValueError as error:  # bad input: one line, no traceback

@@ -377,7 +377,8 @@ def check_mechanism(
             mech = None
     for w in caught:
         message = " ".join(str(w.message).split())
-        element = "visuals" if message.endswith("that visual is dropped") else "closed_form"
+        element = "visuals" if message.endswith(("that visual is dropped",
+                                                 "those visuals are dropped")) else "closed_form"
         report.add([Problem("WARNING", element, message)])
     if mech is None:
         return report

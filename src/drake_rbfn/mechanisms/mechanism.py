@@ -148,10 +148,19 @@ class Mechanism:
         self.urdf_text = prepared.text
         self.dropped_collisions = prepared.dropped_collisions
         self.dropped_visuals = prepared.dropped_visuals
-        for dropped in self.dropped_visuals:
+        if len(self.dropped_visuals) == 1:
+            (dropped,) = self.dropped_visuals
             warnings.warn(
                 f"{self.urdf_path.name}: link {dropped.link!r}: visual {dropped.geometry} not "
                 f"found ({dropped.reason}); that visual is dropped",
+                stacklevel=3,
+            )
+        elif self.dropped_visuals:  # one line for all of them
+            reasons = dict.fromkeys(d.reason for d in self.dropped_visuals)
+            warnings.warn(
+                f"{self.urdf_path.name}: {len(self.dropped_visuals)} visuals not found: "
+                + ", ".join(f"link {d.link!r} {d.geometry}" for d in self.dropped_visuals)
+                + f" ({'; '.join(reasons)}); those visuals are dropped",
                 stacklevel=3,
             )
         self.plant = plant = make_open_chain_plant(self.urdf_text)

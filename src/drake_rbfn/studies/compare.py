@@ -232,8 +232,14 @@ def compare(
     ``RuntimeError`` naming it is raised once everything is written.
     """
     out_dir = Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
     jobs = jobs if jobs is not None else min(2, os.cpu_count() or 1)
+    for folder in tuned:  # before anything runs or is written
+        missing = [name for name in (TUNING_FILE, BEST_FILE) if not (Path(folder) / name).is_file()]
+        if missing:
+            what = "does not exist" if not Path(folder).is_dir() else \
+                f"has no {' and no '.join(missing)}"
+            raise ValueError(f"--tuned {folder}: the folder {what}: expected the --out folder of "
+                             f"a finished drake-rbfn tune (with {BEST_FILE} and {TUNING_FILE})")
     scenarios = load_cases(cases, plant=plant, duration_s=duration_s, profile=profile)
     tuning = {}
     for folder in tuned:  # a tune's winner beside the paper's and the hand-tuned cases
@@ -244,6 +250,7 @@ def compare(
         s.name = f"{record['study']}_tuned"
         scenarios[s.name] = s
         tuning[s.name] = record
+    out_dir.mkdir(parents=True, exist_ok=True)
     log(f"Comparing {len(scenarios)} cases on the {plant} plant"
         + (f" under the {profile} profile" if profile else "") + f", {jobs} jobs")
     start = time.perf_counter()
