@@ -169,6 +169,15 @@ def singular_reference() -> tuple[str, str]:
     return FIVEBAR_URDF, yaml.replace("closed_form: fivebar\n", "")
 
 
+def unwelded_unactuated() -> tuple[str, str]:
+    """Two traps at once: the unwelded base of :func:`unwelded_root` and a2 without its
+    <transmission> (:func:`missing_transmission`)."""
+    urdf = unwelded_root()[0]
+    urdf = re.sub(r'\s*<transmission name="a2_transmission".*?</transmission>', "", urdf,
+                  count=1, flags=re.S)
+    return urdf, FIVEBAR_YAML.replace("closed_form: fivebar\n", "")
+
+
 TRAPS = {
     "unwelded_root": unwelded_root,
     "loop_marker_hinge": loop_marker_hinge,
@@ -181,6 +190,7 @@ TRAPS = {
     "swapped_actuators": swapped_actuators,
     "collision_geometry": collision_geometry,
     "singular_reference": singular_reference,
+    "unwelded_unactuated": unwelded_unactuated,
 }
 
 

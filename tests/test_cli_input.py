@@ -193,7 +193,10 @@ plant: {disturbance: {magnitude_Nm: [300.0, -300.0], start_time_s: 0.1}}
 """)
     assert cli.main(["simulate", str(path), "--out", str(tmp_path)]) == 1
     err = capsys.readouterr().err.splitlines()
-    assert len(err) == 1 and err[0].startswith("drake-rbfn: error: diverged at t = 0.15 s")
+    # the 300 N m were warned of before the run (one line), the divergence is one line
+    assert len(err) == 2 and err[1].startswith("drake-rbfn: error: diverged at t = 0.15 s")
+    assert err[0].startswith("warning: TorqueScaleWarning: case: plant.disturbance.magnitude_Nm"
+                             " = 300 is 293 x the paper's 1"), err[0]
 
 
 # --------------------------------------------------------------------------- worker counts
@@ -386,7 +389,8 @@ def test_a_run_s_warnings_are_lines_not_python_s_two(tmp_path, capsys):
     err = capsys.readouterr().err.splitlines()
     assert len(err) == 2, err
     assert re.fullmatch(r"warning: meshless\.urdf: 4 visuals not found: link 'link11' mesh "
-                        r"meshes/part\.stl, .*, link 'link22' mesh meshes/part\.stl \('.*"
-                        r"part\.stl' does not exist\); those visuals are dropped", err[0]), err[0]
+                        r"meshes/part\.stl, .*, link 'link22' mesh meshes/part\.stl \(the "
+                        r"folder '.*meshes' does not exist\); those visuals are dropped", err[0]), \
+        err[0]
     assert err[1].startswith("warning: TorqueSaturationWarning: case: the torque saturated on "
                              "a1 "), err[1]

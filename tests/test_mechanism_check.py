@@ -49,7 +49,12 @@ def test_check_reports_the_trap_as_its_error_line(trap, trap_paths, capsys):
     assert cli.main(["mechanism", "check", str(trap_paths[trap]), "--samples", "0"]) == 2
     printed = capsys.readouterr().out.splitlines()
     assert errors[0] in printed
-    assert printed[-1] == "1 error, 0 warnings"
+    end = printed.index("what to do next, in this order:")  # the fixes follow the count
+    # the unwelded root's: with the weld, the five-bar's closed form no longer fits (one
+    # warning), the base link being between the world and the chains
+    assert printed[end - 1] == ("1 error, 1 warning" if trap == "unwelded_root" else
+                                "1 error, 0 warnings")
+    assert printed[-1].endswith(f"drake-rbfn mechanism check {trap_paths[trap]} again")
 
 
 def test_check_reads_what_it_can_before_the_error(trap_paths):

@@ -20,6 +20,7 @@ from drake_rbfn import load_mechanism
 from drake_rbfn.mechanisms.assembly import Closures, close_loops, mobility
 from drake_rbfn.mechanisms.description import load_description, mechanism_names
 from drake_rbfn.mechanisms.mechanism import reference_configuration
+from drake_rbfn.mechanisms.structure import inertia_warnings, least_density
 from drake_rbfn.mechanisms.urdf import make_open_chain_plant, read_loop_closures
 
 
@@ -146,3 +147,82 @@ def test_active_joints_in_another_order_than_the_transmissions_track(trap_paths)
     np.testing.assert_allclose(runs["swapped"].q_a[:, ::-1], runs["shipped"].q_a,
                                rtol=0, atol=1e-9)
     np.testing.assert_allclose(runs["swapped"].p, runs["shipped"].p, rtol=0, atol=1e-10)
+
+
+# ------------------------------------------------------------- masses and inertias off scale
+def _bars(specs) -> str:
+    """A serial chain of revolute bars from the world, one per ``(name, mass kg, principal
+    moments kg m^2)``: a robot only for the inertia checks (no loop)."""
+    links, joints, parent = [], [], "world"
+    for name, mass, (ixx, iyy, izz) in specs:
+        links.append(f'<link name="{name}"><inertial><mass value="{mass!r}"/><inertia '
+                     f'ixx="{ixx!r}" ixy="0" ixz="0" iyy="{iyy!r}" iyz="0" izz="{izz!r}"/>'
+                     "</inertial></link>")
+        joints.append(f'<joint name="j_{name}" type="continuous"><parent link="{parent}"/>'
+                      f'<child link="{name}"/><origin xyz="0.1 0 0"/><axis xyz="0 0 1"/>'
+                      "</joint>")
+        parent = name
+    return '<robot name="bars"><link name="world"/>' + "".join(links + joints) + "</robot>"
+
+
+BAR = (1.0, (1e-4, 1 / 12, 1 / 12))  # 1 kg, 1 m long: k = 0.29 m RMS, least density 4.6 kg/m^3
+
+
+def _flagged(specs) -> dict[str, str]:
+    plant = make_open_chain_plant(_bars(specs))
+    return {p.element: p.text for p in inertia_warnings(plant)}
+
+
+def test_least_density_is_a_uniform_ball_s_own():
+    """A uniform ball (I = 2/5 m r^2 about each axis) is the densest arrangement of its polar
+    moment: the bound is its density (to round-off); a bar of the same mass is far below."""
+    for mass, radius in ((1.0, 0.05), (4.1e-3, 0.005), (2e3, 0.3)):
+        moments = [0.4 * mass * radius**2] * 3
+        density = mass / (4 / 3 * np.pi * radius**3)
+        assert least_density(mass, moments) == pytest.approx(density, rel=1e-12)
+    assert least_density(BAR[0], BAR[1]) == pytest.approx(4.608, abs=1e-3)
+    assert least_density(1.0, [0.0, 0.0, 0.0]) == np.inf
+
+
+@pytest.mark.parametrize(("factor", "flagged"), [(800.0, False), (1250.0, True)])
+def test_a_body_orders_of_magnitude_heavier_than_the_rest_is_a_warning(factor, flagged):
+    """Four 1 kg bars and one of ``factor`` x the mass and inertia (its density bound
+    ``factor`` x 4.6 kg/m^3, within any material's): a warning past OUTLIER_RATIO = 1e3
+    times the others' median, naming the body, its mass and theirs; none below."""
+    heavy = ("heavy", factor * BAR[0], tuple(factor * i for i in BAR[1]))
+    found = _flagged([("b1", *BAR), ("b2", *BAR), heavy, ("b3", *BAR), ("b4", *BAR)])
+    assert (found != {}) == flagged, found
+    if flagged:
+        (text,) = found.values()
+        assert list(found) == ["link heavy"]
+        assert text.startswith(f"mass {factor:.3g} kg, {factor:.2g} times the median of the "
+                               "other 4 bodies' (1 kg): a CAD export's unit or placeholder")
+
+
+@pytest.mark.parametrize(("factor", "flagged"), [(800.0, False), (1250.0, True)])
+def test_an_inertia_orders_of_magnitude_off_the_rest_is_a_warning(factor, flagged):
+    """A bar of the others' mass with ``factor`` x their inertia (1 m -> 28-35 m: a unit
+    slip): flagged past OUTLIER_RATIO x the median of the others' largest moment."""
+    big = ("big", BAR[0], tuple(factor * i for i in BAR[1]))
+    found = _flagged([("b1", *BAR), ("b2", *BAR), big, ("b3", *BAR)])
+    assert (found != {}) == flagged, found
+    if flagged:
+        assert found["link big"].startswith(
+            f"largest principal moment of inertia {factor / 12:.3g} kg m^2, {factor:.2g} times "
+            "the median of the other 3 bodies' (0.0833 kg m^2)")
+
+
+@pytest.mark.parametrize(("radius_m", "flagged"), [(0.014, False), (0.0125, True)])
+def test_an_inertia_too_small_for_its_mass_is_denser_than_any_material(radius_m, flagged):
+    """Four bars and a 1 kg ball of ``radius_m``'s inertia (the others' mass, so no outlier):
+    its density bound is the ball's, 8.7e4 kg/m^3 at 14 mm and 1.22e5 at 12.5 mm, either
+    side of DENSITY_LIMIT_KG_M3 = 1e5; a point mass (no inertia) is taken as meant."""
+    ball = ("ball", 1.0, (0.4 * radius_m**2,) * 3)
+    found = _flagged([("b1", *BAR), ("b2", *BAR), ball, ("b3", *BAR), ("b4", *BAR)])
+    assert (found != {}) == flagged, found
+    if flagged:
+        assert re.match(r"mass 1 kg within 0\.00968 m RMS of its COM \(its inertia\), so at "
+                        r"least 1\.2e\+05 kg/m\^3 somewhere: denser than any material \(osmium "
+                        r"22590 kg/m\^3\)", found["link ball"]), found
+    point = ("point", 1.0, (0.0, 0.0, 0.0))
+    assert _flagged([("b1", *BAR), ("b2", *BAR), point]) == {}

@@ -1,12 +1,18 @@
 """``drake-rbfn mechanism check``: what a mechanism's files say, and every problem, on one screen.
 
-:func:`check_mechanism` reads a description (a name of ``models/`` or a YAML path) stage by
-stage - the description, its URDF as Drake parses it, the structure, the loader's traps
-(:mod:`.structure`), the loaded :class:`~.mechanism.Mechanism`, its singularity measures at
-the reference and over a sampled workspace - and returns a :class:`CheckReport`. A stage that
-fails is one ``ERROR`` line and the report keeps what the stages before it read, so a
-mechanism that does not load is reported, not a traceback. :meth:`CheckReport.lines` is the
-text the command prints; ``exit_status`` is 2 with an ERROR, else 0.
+:func:`check_mechanism` reads a description (a name of ``models/`` or a YAML path; or a URDF
+alone, before ``init``) stage by stage - the description, its URDF as Drake parses it, the
+structure, the loader's traps (:mod:`.structure`), the bodies' masses and inertias, the
+loaded :class:`~.mechanism.Mechanism`, its singularity measures at the reference and over a
+sampled workspace - and returns a :class:`CheckReport`. A stage that fails is one ``ERROR``
+line and the report keeps what the stages before it read, so a mechanism that does not load
+is reported, not a traceback. An unwelded root or a missing transmission does not stop it:
+the mobility, the loader's later checks and the singularity measures are found with the weld
+and the transmissions those errors ask for (:func:`~.structure.with_assumed_fixes`; a URDF
+alone with the joints on its base as the motors), and the report says so, so that the first
+report names every trap of the file. :func:`next_steps` orders the fixes.
+:meth:`CheckReport.lines` is the text the command prints, the fixes last ("what to do next");
+``exit_status`` is 2 with an ERROR, else 0.
 
 The scenario part (``--scenario``: a short run on both plants) needs the pipeline, a layer
 above this one: :mod:`drake_rbfn.studies.mechanism_check` fills :attr:`CheckReport.plants`.
@@ -24,28 +30,35 @@ from pydrake.math import RollPitchYaw
 from pydrake.multibody.tree import BodyIndex
 from pydrake.systems.framework import DiagramBuilder
 
-from .assembly import Closures, Mobility, mobility
+from .assembly import Closures, Mobility, close_loops, mobility
 from .description import LoopClosureDescription, description_path, load_description
 from .kinematics import NumericKinematics, SingularityMeasure
 from .mechanism import Mechanism, reference_configuration
 from .structure import (
+    FIX_ORDER,
     JointLimits,
     Problem,
     actuated_joints,
     actuator_problems,
+    base_joints,
     collision_warnings,
+    inertia_warnings,
     joint_limits,
     joints,
     limit_warnings,
     mobility_problems,
+    plane_of_motion,
     task_count_problems,
     transmission_xml,
     unwelded_problems,
     unwelded_roots,
+    weld_xml,
+    with_assumed_fixes,
 )
 from .urdf import (
     LoopClosure,
     collision_counts,
+    dropped_visuals_message,
     joint_names_in_file,
     make_discrete_plant,
     make_open_chain_plant,
@@ -60,6 +73,10 @@ close to the paper's 0.05 m circle."""
 
 PHI_SPREAD_RAD = 0.25
 """rad: a sampled point's ``phi`` within this of the reference's."""
+
+CLOSING_TRIES = 20
+"""Random poses (every velocity coordinate uniform in [-pi, pi]) from which a URDF without a
+description has its loops closed for the mobility analysis, after its zero pose."""
 
 
 @dataclass(frozen=True)
@@ -126,9 +143,14 @@ class CheckReport:
     collisions: dict[str, int] = field(default_factory=dict)  # link -> <collision> count
     unwelded_roots: list[str] = field(default_factory=list)
     missing_transmissions: list[str] = field(default_factory=list)
+    # what the analyses from the mobility on assume made (the fixes the ERRORs ask for)
+    assumed: list[str] = field(default_factory=list)
+    base_joints: list[str] = field(default_factory=list)  # a URDF alone: the likely motors
+    plane: str | None = None  # a URDF alone: the world plane its joints turn in (--plane)
     mobility: Mobility | None = None
+    mobility_note: str = ""  # why the mobility was not analysed
     task: str = ""  # the task and its frame, as a line
-    plane: str = ""  # a planar task's plane in the world, as a line
+    task_plane: str = ""  # a planar task's plane in the world, as a line
     reference_task: tuple[float, ...] | None = None
     reference_singularity: SingularityMeasure | None = None
     margins: tuple[float, float] | None = None  # the description's (type1, type2)
@@ -298,7 +320,7 @@ def check_mechanism(
     try:
         path = description_path(name_or_path)
     except ValueError as error:
-        report.add([Problem("ERROR", "description", str(error))])
+        report.add([Problem("ERROR", "description", str(error), "description")])
         return report
     description = None
     if path.suffix.lower() == ".urdf":  # a URDF alone: what Drake makes of it, before init
@@ -307,20 +329,21 @@ def check_mechanism(
             "WARNING", "description",
             f"none for {path.name} yet: write one with drake-rbfn mechanism init {path} "
             "--active J1,J2 --task BODY:X,Y,Z (docs/your_robot.md), then check it",
+            "description",
         )])
     else:
         report.description_path = path
         try:
             description, _ = load_description(path)
         except ValueError as error:
-            report.add([Problem("ERROR", "description", str(error))])
+            report.add([Problem("ERROR", "description", str(error), "description")])
         urdf_name = description.urdf if description is not None and description.urdf else \
             f"{path.stem}.urdf"
         urdf_path = (path.parent / urdf_name).resolve()
     report.urdf_path = urdf_path
     if not urdf_path.exists():
         report.add([Problem("ERROR", "urdf", f"{str(urdf_path)!r} does not exist: expected the "
-                            "URDF beside the description (or its name under urdf:)")])
+                            "URDF beside the description (or its name under urdf:)", "parse")])
         return report
     packages = None
     if description is not None and description.packages:
@@ -328,24 +351,47 @@ def check_mechanism(
                     for name, folder in description.packages.items()}
     raw_text = urdf_path.read_text()
     try:  # as the loader prepares it: meshes resolved, collisions dropped
-        urdf_text = prepare_urdf_text(raw_text, urdf_path, packages).text
+        prepared = prepare_urdf_text(raw_text, urdf_path, packages)
     except ValueError as error:
-        report.add([Problem("ERROR", f"urdf {urdf_path.name}", str(error))])
+        report.add([Problem("ERROR", f"urdf {urdf_path.name}", str(error), "parse")])
         return report
+    urdf_text = prepared.text
+    if prepared.dropped_visuals:  # as the loader says it
+        report.add([Problem("WARNING", "visuals", " ".join(dropped_visuals_message(
+            urdf_path.name, prepared.dropped_visuals).split()), "visuals")])
     try:
         plant = make_open_chain_plant(urdf_text)
         report.loop_closures = read_loop_closures(urdf_path)
     except (RuntimeError, ValueError) as error:
         report.add([Problem("ERROR", f"urdf {urdf_path.name}",
-                            f"Drake cannot parse it: {' '.join(str(error).split())}")])
+                            f"Drake cannot parse it: {' '.join(str(error).split())}", "parse")])
         return report
     try:  # with a SceneGraph, as the SAP plant parses it: geometry (meshes) is read too
         make_discrete_plant(DiagramBuilder(), urdf_text, time_step_s=1e-3)
     except (RuntimeError, ValueError) as error:
         report.add([Problem("ERROR", f"urdf {urdf_path.name}", "Drake cannot parse it for the "
-                            f"SAP plant: {' '.join(str(error).split())}")])
+                            f"SAP plant: {' '.join(str(error).split())}", "parse")])
     _read_structure(report, plant, raw_text)
     report.add(unwelded_problems(plant))
+    report.add(inertia_warnings(plant))
+    # From here on the analyses assume the weld and the actuation the errors ask for, so that
+    # one report names every problem of the file (and says what it assumed).
+    analysis = plant
+    if report.unwelded_roots:
+        analysis = make_open_chain_plant(with_assumed_fixes(urdf_text,
+                                                            welds=report.unwelded_roots))
+        report.assumed.append(f"{_and(report.unwelded_roots)} welded to the world")
+    if description is None:
+        report.base_joints = base_joints(analysis)
+        report.plane = plane_of_motion(analysis)
+        motors = report.base_joints
+    else:
+        motors = [j for j in description.active_joints if plant.HasJointNamed(j)]
+    unactuated = [j for j in motors if j not in report.actuators
+                  and plant.GetJointByName(j).num_velocities() == 1]
+    if unactuated:  # their <limit effort> apply once they have an actuator
+        report.limits = joint_limits(make_open_chain_plant(with_assumed_fixes(
+            urdf_text, welds=report.unwelded_roots, transmissions=unactuated)))
     if not report.loop_closures and (description is None or not description.loop_closures):
         report.add([Problem(
             "WARNING", "loop closures",
@@ -354,37 +400,45 @@ def check_mechanism(
             "<drake:ball_constraint_body_B name=\"B\"/> <drake:ball_constraint_p_AP "
             "value=\"x y z\"/> <drake:ball_constraint_p_BQ value=\"x y z\"/>) or the "
             "description's loop_closures",
+            "closures",
         )])
     if not report.actuators:
+        motors = report.base_joints or ["J1"]
+        hint = f"; here the joints on the base, {_and(motors)}, " if report.base_joints else ""
         report.add([Problem(
             "WARNING", "actuators",
-            f"none: give each motor joint a <transmission>, e.g. {transmission_xml('J1')}",
+            f"none: give each motor joint a <transmission>{hint}e.g. "
+            f"{transmission_xml(motors[0])}",
+            "actuators",
         )])
     if description is not None:
-        _check_description(report, plant, description)
+        _check_description(report, plant, analysis, description, seed)
+        if report.missing_transmissions:
+            report.assumed.append(f"a <transmission> on {_and(report.missing_transmissions)}")
+    elif report.loop_closures:
+        _urdf_mobility(report, analysis, seed)
     report.add(limit_warnings(report.limits))
     report.add(collision_warnings(report.collisions))
     if description is None:
         return report
+    assumed_text = with_assumed_fixes(raw_text, welds=report.unwelded_roots,
+                                      transmissions=report.missing_transmissions)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        try:
-            mech = Mechanism(description, path)
-        except (ValueError, RuntimeError) as error:
-            message = " ".join(str(error).split())
-            if not any(message.endswith(p.message) for p in report.errors):
-                report.add([Problem("ERROR", "load", message)])
-            mech = None
+        mech = _load(report, description, path, None)
+        if mech is None and report.assumed:  # the rest of the loader's checks, and the
+            mech = _load(report, description, path, assumed_text)  # singularities
     for w in caught:
         message = " ".join(str(w.message).split())
-        element = "visuals" if message.endswith(("that visual is dropped",
-                                                 "those visuals are dropped")) else "closed_form"
-        report.add([Problem("WARNING", element, message)])
+        visuals = message.endswith(("that visual is dropped", "those visuals are dropped"))
+        report.add([Problem("WARNING", "visuals" if visuals else "closed_form", message,
+                            "visuals" if visuals else "description")])
     if mech is None:
         return report
-    report.mechanism = mech
+    if not report.errors:  # loaded as the files are, not with the fixes assumed
+        report.mechanism = mech
     k = mech.numeric_kinematics
-    report.task, report.plane = _task_lines(mech)
+    report.task, report.task_plane = _task_lines(mech)
     report.reference_task = tuple(float(v) for v in k.reference_task)
     report.reference_singularity = k.singularity(k.reference_positions)
     report.margins = (k.min_type1, k.min_type2)
@@ -395,14 +449,68 @@ def check_mechanism(
                 "WARNING", f"singularity_margins.{key}",
                 f"is 0, so the kinematics accept poses at a singularity: set it to a fraction "
                 f"of the measure at the reference ({measure:.3g}), e.g. {measure / 4:.2g}",
+                "description",
             )])
     if samples > 0:
         report.sampled = _sample(mech, samples, radius_m, seed)
     return report
 
 
-def _check_description(report: CheckReport, plant, description) -> None:
-    """The loader's traps that need the description (all of them, not just the first)."""
+def _and(names) -> str:
+    names = list(names)
+    return names[0] if len(names) == 1 else f"{', '.join(names[:-1])} and {names[-1]}"
+
+
+def _load(report: CheckReport, description, path: Path, urdf_text: str | None):
+    """The Mechanism (None when it does not load: its error is added unless it is one the
+    report has)."""
+    try:
+        return Mechanism(description, path, urdf_text=urdf_text)
+    except (ValueError, RuntimeError) as error:
+        message = " ".join(str(error).split())
+        if not any(message.endswith(p.message) for p in report.errors):
+            report.add([Problem("ERROR", "load", message, "load")])
+        return None
+
+
+def _closed_pose(closures: Closures, seed: int):
+    """A closed pose of the open chain: from its zero pose, else from :data:`CLOSING_TRIES`
+    random ones; None when none closes."""
+    plant = closures.plant
+    q0 = plant.GetDefaultPositions()
+    rng = np.random.default_rng(seed)
+    for k in range(CLOSING_TRIES + 1):
+        q = q0 if k == 0 else closures.step(q0, rng.uniform(-math.pi, math.pi,
+                                                             plant.num_velocities()))
+        closing = close_loops(closures, q, tolerance_m=1e-10)
+        if closing.closed:
+            return closing.q
+    return None
+
+
+def _urdf_mobility(report: CheckReport, plant, seed: int) -> None:
+    """A URDF without a description: its mobility with the joints on the base taken as the
+    motors (the joints no closure determines then; not an over-actuation, which only the
+    description's choice of motors can be)."""
+    names = set()
+    for c in report.loop_closures:
+        names.update((c.body_A, c.body_B))
+    if not all(plant.HasBodyNamed(n) for n in names):
+        return  # Drake's parser names the body
+    closures = Closures(plant, report.loop_closures)
+    q = _closed_pose(closures, seed)
+    if q is None:
+        report.mobility_note = (f"not analysed: the loops close neither from the zero pose nor "
+                                f"from {CLOSING_TRIES} random ones")
+        return
+    report.mobility = mobility(closures, report.base_joints, q, seed=seed)
+    if report.mobility is not None:
+        report.add([p for p in mobility_problems(report.mobility) if p.element != "active_joints"])
+
+
+def _check_description(report: CheckReport, plant, analysis, description, seed: int) -> None:
+    """The loader's traps that need the description (all of them, not just the first); the
+    mobility on ``analysis``, the plant with the weld the errors ask for."""
     active = list(description.active_joints)
     report.active_joints = active
     names = {r.name for r in report.joints}
@@ -417,13 +525,14 @@ def _check_description(report: CheckReport, plant, description) -> None:
                 plant.HasBodyNamed(c.body_B) and len(c.p_AP_m) == len(c.p_BQ_m) == 3:
             extra.append(LoopClosure(c.body_A, tuple(c.p_AP_m), c.body_B, tuple(c.p_BQ_m)))
     report.loop_closures = report.loop_closures + extra
-    if report.unwelded_roots or not report.loop_closures or len(known) != len(active):
+    if not report.loop_closures or len(known) != len(active):
         return  # the loader's own message says why
     try:
-        q_ref = reference_configuration(plant, description.reference_positions, "", "")
+        q_ref = reference_configuration(analysis, description.reference_positions, "", "")
     except ValueError:
         return
-    report.mobility = mobility(Closures(plant, report.loop_closures), active, q_ref, seed=0)
+    report.mobility = mobility(Closures(analysis, report.loop_closures), active, q_ref,
+                               seed=seed)
     if report.mobility is not None:
         report.add(mobility_problems(report.mobility))
 
@@ -471,23 +580,32 @@ def _format(r: CheckReport) -> list[str]:
         out.extend(f"  {_closure_line(c)}" for c in r.loop_closures)
         out.append(f"actuators ({len(r.actuators)}, the order of u): {_named(r.actuators)}; "
                    f"active_joints: {_named(r.active_joints)}")
+        if r.assumed:
+            out.append(f"assumed below, as the ERRORs ask: {'; '.join(r.assumed)}")
         m = r.mobility
         if m is not None:
+            which = f"{m.num_active} active joints" if r.description_path is not None else (
+                f"the {m.num_active} joints on the base taken as the motors "
+                f"({_named(r.base_joints)}; no description yet)")
             out.append(f"mobility after closure: {m.dof} DoF (nv {m.num_velocities} - rank(dH/dv) "
-                       f"{m.rank} of {m.closure_rows} rows; the reference and "
-                       f"{m.configurations - 1} random closed configurations) for "
-                       f"{m.num_active} active joints")
+                       f"{m.rank} of {m.closure_rows} rows; a closed pose and "
+                       f"{m.configurations - 1} random closed configurations) for {which}")
             out.append(f"undetermined joints: {_named(m.undetermined)}; unwelded roots: "
                        f"{_named(r.unwelded_roots)}; missing transmissions: "
                        f"{_named(r.missing_transmissions)}")
         else:
-            out.append(f"mobility: not analysed; unwelded roots: {_named(r.unwelded_roots)}; "
-                       f"missing transmissions: {_named(r.missing_transmissions)}")
+            out.append(f"mobility: {r.mobility_note or 'not analysed'}; unwelded roots: "
+                       f"{_named(r.unwelded_roots)}; missing transmissions: "
+                       f"{_named(r.missing_transmissions)}")
+        if r.plane is not None:
+            out.append(f"plane of motion: every joint turns about the world's "
+                       f"{ {'yz': 'x', 'xz': 'y', 'xy': 'z'}[r.plane]} axis, so the task is in "
+                       f"its {r.plane} plane (mechanism init --plane {r.plane})")
         out.append(f"collision geometry: {_named([f'{k} ({v})' for k, v in r.collisions.items()])}"
                    " (the project simulates no contact)")
     if r.task:
         out.append(f"task: {r.task}")
-        out.append(f"  {r.plane}")
+        out.append(f"  {r.task_plane}")
     if r.reference_singularity is not None:
         s, (m1, m2) = r.reference_singularity, r.margins
         out.append(f"reference: task point {_fmt(np.round(r.reference_task, 9) + 0.0)}; "
@@ -514,4 +632,92 @@ def _format(r: CheckReport) -> list[str]:
     n_e, n_w = len(r.errors), len(r.warnings)
     out.append("OK: no problems found" if not r.problems else
                f"{n_e} error{'s' if n_e != 1 else ''}, {n_w} warning{'s' if n_w != 1 else ''}")
+    steps = next_steps(r)
+    if steps:
+        out.append("what to do next, in this order:")
+        out.extend(f"  {k}. {step}" for k, step in enumerate(steps, 1))
     return out
+
+
+def next_steps(r: CheckReport) -> list[str]:
+    """The fixes of the report's problems, one line per kind (:data:`~.structure.FIX_ORDER`:
+    the URDF's structure, its numbers, the description, the scenario), then the command to
+    run next."""
+    found: dict[str, list[Problem]] = {}
+    for p in r.problems:
+        found.setdefault(p.kind or "load", []).append(p)
+    urdf = "the URDF" if r.urdf_path is None else r.urdf_path.name
+
+    def names(kind: str) -> list[str]:
+        return list(dict.fromkeys(p.element.split(" ", 1)[-1] for p in found[kind]))
+
+    steps = []
+    for kind in FIX_ORDER:
+        if kind not in found:
+            continue
+        if kind == "parse":
+            steps.append(f"{urdf}: make Drake parse it (the ERROR urdf line)")
+        elif kind == "weld":
+            roots = names(kind)
+            steps.append(f"{urdf}: weld {_and(roots)} to the world, e.g. {weld_xml(roots[0])}")
+        elif kind == "joints":
+            m = r.mobility
+            if m is not None and m.locked_motions:
+                steps.append(f"{urdf}: make {_and(m.to_fix)} type=\"fixed\" (no closure and no "
+                             "motor determines them)")
+            if m is not None and m.dof < m.num_active:
+                steps.append(f"description: actuate {m.dof} joints, or remove a closure (the "
+                             "ERROR active_joints line)")
+        elif kind == "actuators":
+            extra = [j for j in r.actuators if r.active_joints and j not in r.active_joints]
+            motors = r.missing_transmissions or ([] if r.actuators else r.base_joints)
+            if motors:
+                steps.append(f"{urdf}: a <transmission> on {_and(motors)}, e.g. "
+                             f"{transmission_xml(motors[0])}")
+            elif not r.actuators:
+                steps.append(f"{urdf}: a <transmission> on each motor joint, e.g. "
+                             f"{transmission_xml('J1')}")
+            if extra:
+                steps.append(f"description: {_and(extra)} in active_joints, or no "
+                             "<transmission> on them")
+        elif kind == "closures":
+            steps.append(f"{urdf}: close each loop by a <drake:ball_constraint> at its cut "
+                         "(docs/your_robot.md)")
+        elif kind == "inertia":
+            steps.append(f"{urdf}: correct the <inertial> of {_and(names(kind))} (mass in kg, "
+                         "inertia in kg m^2)")
+        elif kind == "limits":
+            steps.append(f"{urdf}: make {_and(names(kind))} type=\"continuous\" unless their "
+                         "position limits are meant")
+        elif kind == "collisions":
+            steps.append(f"{urdf}: remove the <collision> elements of {_and(names(kind))}")
+        elif kind == "visuals":
+            steps.append("optional: the missing mesh files where the URDF names them (they "
+                         "only draw the robot)")
+        elif kind == "description" and r.description_path is None:
+            plane = f" --plane {r.plane}" if r.plane not in (None, "xy") else ""
+            motors = ",".join(r.base_joints) if r.base_joints else "J1,J2"
+            steps.append(f"drake-rbfn mechanism init {_shown(r.urdf_path)} --active {motors} "
+                         f"--task BODY:X,Y,Z{plane} (it checks the description it writes; "
+                         "--guess J=VALUE if it asks)")
+        elif kind == "description":
+            fields = [n for n in names(kind) if n != "closed_form"]
+            if "closed_form" in names(kind):
+                steps.append("description: remove closed_form (it does not describe this "
+                             "mechanism: the general computation is used)")
+            if fields:
+                steps.append(f"description: {_and(fields)} (the lines above)")
+        elif kind == "load":
+            steps.append(f"{_and(names(kind))}: the fix its line names")
+        elif kind == "scenario":
+            joints_ = [n for n in names(kind) if n in {lim.joint for lim in r.limits}]
+            others = [n for n in names(kind) if n not in joints_]
+            if joints_:
+                steps.append(f"each scenario: actuators: {{torque_limit_Nm: .inf}} (no limit) "
+                             f"or the motors' own, unless the URDF's effort limits of "
+                             f"{_and(joints_)} are the motors'")
+            if others:
+                steps.append(f"{_and(others)}: the fix its line names")
+    if steps and r.description_path is not None and (r.errors or "weld" in found):
+        steps.append(f"drake-rbfn mechanism check {r.target} again")
+    return steps

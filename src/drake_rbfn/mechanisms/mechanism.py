@@ -56,6 +56,7 @@ from .structure import (
 )
 from .urdf import (
     LoopClosure,
+    dropped_visuals_message,
     make_discrete_plant,
     make_open_chain_plant,
     prepare_urdf_text,
@@ -121,10 +122,14 @@ class Mechanism:
         description: the description (:func:`~.description.load_description`).
         yaml_path: its file; the URDF and the mechanism's name are found from it.
         com_scale: every link's COM offset x this factor (the paper's nominal model is 0.9).
+        urdf_text: the URDF's text instead of its file's (``mechanism check`` loads it with
+            the fixes its errors ask for made: :func:`~.structure.with_assumed_fixes`); its
+            loop closures are still read from the file. With ``com_scale`` 1 only.
     """
 
     def __init__(
-        self, description: MechanismDescription, yaml_path: Path, *, com_scale: float = 1.0
+        self, description: MechanismDescription, yaml_path: Path, *, com_scale: float = 1.0,
+        urdf_text: str | None = None,
     ):
         self.name = yaml_path.stem
         self.description = description
@@ -142,27 +147,18 @@ class Mechanism:
                     f"{where}: packages.{package} = {folder!r}: expected a folder relative to "
                     f"the description ({str(packages[package])!r} is none)"
                 )
+        if urdf_text is not None and self.com_scale != 1.0:
+            raise ValueError(f"com_scale = {com_scale!r} with urdf_text: expected 1")
         prepared = prepare_urdf_text(
-            scaled_urdf_text(self.urdf_path, self.com_scale), self.urdf_path, packages
+            scaled_urdf_text(self.urdf_path, self.com_scale) if urdf_text is None else urdf_text,
+            self.urdf_path, packages,
         )
         self.urdf_text = prepared.text
         self.dropped_collisions = prepared.dropped_collisions
         self.dropped_visuals = prepared.dropped_visuals
-        if len(self.dropped_visuals) == 1:
-            (dropped,) = self.dropped_visuals
-            warnings.warn(
-                f"{self.urdf_path.name}: link {dropped.link!r}: visual {dropped.geometry} not "
-                f"found ({dropped.reason}); that visual is dropped",
-                stacklevel=3,
-            )
-        elif self.dropped_visuals:  # one line for all of them
-            reasons = dict.fromkeys(d.reason for d in self.dropped_visuals)
-            warnings.warn(
-                f"{self.urdf_path.name}: {len(self.dropped_visuals)} visuals not found: "
-                + ", ".join(f"link {d.link!r} {d.geometry}" for d in self.dropped_visuals)
-                + f" ({'; '.join(reasons)}); those visuals are dropped",
-                stacklevel=3,
-            )
+        if self.dropped_visuals:
+            warnings.warn(dropped_visuals_message(self.urdf_path.name, self.dropped_visuals),
+                          stacklevel=3)
         self.plant = plant = make_open_chain_plant(self.urdf_text)
         _raise_first_error(where, unwelded_problems(plant))
         joints = _joint_names(plant)

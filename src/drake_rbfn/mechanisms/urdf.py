@@ -300,6 +300,22 @@ def stl_as_obj(path: str | Path) -> Path:
     return out
 
 
+def dropped_visuals_message(urdf_name: str, dropped) -> str:
+    """One line for the visuals :func:`prepare_urdf_text` dropped (``dropped``, not empty)."""
+    if len(dropped) == 1:
+        (d,) = dropped
+        return (f"{urdf_name}: link {d.link!r}: visual {d.geometry} not found ({d.reason}); "
+                "that visual is dropped")
+    reasons = dict.fromkeys(d.reason for d in dropped)
+    missing = [re.fullmatch(r"'(.*)' does not exist", r) for r in reasons]
+    folders = {Path(m.group(1)).parent for m in missing if m}
+    if all(missing) and len(folders) == 1 and not next(iter(folders)).exists():
+        reasons = [f"the folder {str(folders.pop())!r} does not exist"]
+    return (f"{urdf_name}: {len(dropped)} visuals not found: "
+            + ", ".join(f"link {d.link!r} {d.geometry}" for d in dropped)
+            + f" ({'; '.join(reasons)}); those visuals are dropped")
+
+
 def prepare_urdf_text(text: str, urdf_path: str | Path,
                       packages: dict[str, str | Path] | None = None) -> PreparedUrdf:
     """A URDF's text made ready to parse from a string (see the module docstring).

@@ -34,9 +34,10 @@ def add_plant_comparison(
     the RMS errors over the whole run in ``report.plants``; a coordinate whose errors differ
     by more than :data:`PLANT_RMS_TOLERANCE` is a WARNING line, a run that fails an ERROR
     line. Nothing is run when the mechanism did not load."""
-    if report.mechanism is None:
+    if report.mechanism is None or report.assumed:
         report.add([Problem("WARNING", f"scenario {scenario_name_or_path}",
-                            "not run: the mechanism does not load (the errors above)")])
+                            "not run: the mechanism does not load (the errors above)",
+                            "scenario")])
         return
     try:
         scenario = load_scenario(scenario_name_or_path)
@@ -45,7 +46,8 @@ def add_plant_comparison(
         scenario.metric_window_start_s = 0.0  # the whole run: it is too short for a window
         validate_scenario(scenario)
     except ValueError as error:
-        report.add([Problem("ERROR", f"scenario {scenario_name_or_path}", str(error))])
+        report.add([Problem("ERROR", f"scenario {scenario_name_or_path}", str(error),
+                            "scenario")])
         return
     rms = {}
     for kind in ("sap", "reduced"):
@@ -54,7 +56,7 @@ def add_plant_comparison(
             metrics = simulate(scenario).metrics
         except (ValueError, RuntimeError) as error:
             report.add([Problem("ERROR", f"scenario {scenario.name} on the {kind} plant",
-                                " ".join(str(error).split()))])
+                                " ".join(str(error).split()), "scenario")])
             return
         rms[kind] = {**metrics["ee_rms_error_full_m"], **metrics.get("ee_rms_error_full_rad", {})}
     report.plants = PlantComparison(scenario.name, duration_s, rms)
@@ -70,4 +72,5 @@ def add_plant_comparison(
                 f"plants (sap {scale * sap:.3g} {unit}, reduced {scale * reduced:.3g} {unit}, "
                 f"over {duration_s:g} s): look for what only the SAP plant applies (the URDF's "
                 "limits and collision geometry above) or try a smaller plant.time_step_s",
+                "scenario",
             )])
