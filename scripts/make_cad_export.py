@@ -143,13 +143,14 @@ TRANSMISSIONS = "".join(
     f'<actuator name="shoulder_{side}_motor"/><joint name="shoulder_{side}"/>'
     "<mechanicalReduction>1</mechanicalReduction></transmission>\n"
     for side in ("L", "R"))
-MARKER_FIX = ('<mass value="0.001"/>\n      <inertia ixx="1e-08" ixy="0" ixz="0" iyy="1e-08" '
-              'iyz="0" izz="1e-08"/>')
+MARKER_FIX = ('<mass value="0.0041"/>\n      <inertia ixx="4.1e-08" ixy="0" ixz="0" '
+              'iyy="4.1e-08" iyz="0" izz="4.1e-08"/>')  # a 5 mm steel ball's
 
 
 def fixed_urdf(text: str | None = None) -> str:
-    """The export with the four edits: the frame welded, the closing hinges fixed, the
-    markers' mass a gram, a transmission on each shoulder."""
+    """The export with the four edits of the check's "what to do next": the frame welded,
+    the closing hinges fixed, a transmission on each shoulder, the markers' inertia a 5 mm
+    steel ball's (4.1 g)."""
     text = urdf() if text is None else text
     for side in ("L", "R"):
         text = text.replace(f'<joint name="closing_{side}" type="continuous">',
@@ -159,14 +160,15 @@ def fixed_urdf(text: str | None = None) -> str:
                         + "  <drake:ball_constraint>", 1)
 
 
-INIT = ["--active", "shoulder_L,shoulder_R", "--task", "tool", "--plane", "yz",
-        "--guess", "shoulder_L=2.0", "shoulder_R=1.0"]
-"""``mechanism init``'s arguments after the URDF, as docs/your_robot.md gives them."""
+INIT = ["--active", "shoulder_L,shoulder_R", "--task", "closing_link_L:0,0,0", "--plane", "yz",
+        "--guess", "shoulder_L=-3.21", "elbow_L=-1.85", "shoulder_R=1.34", "elbow_R=1.52"]
+"""``mechanism init``'s arguments after the URDF, as the first check's "what to do next" gives
+them (docs/your_robot.md)."""
 
 SCENARIO = """mechanism: pick_arm.yaml
-trajectory: {kind: circle, center_m: [0.085, 0.44], radius_m: 0.03,
+trajectory: {kind: circle, center_m: [-0.118, 0.297], radius_m: 0.03,
              angular_rate_rad_s: 3.14159, phase_rad: 1.5708}
-initial_point_m: [0.085, 0.47]
+initial_point_m: [-0.118, 0.327]
 duration_s: 4.0
 controller:
   kind: ctc

@@ -74,8 +74,9 @@ def test_what_to_do_next_lists_the_fixes_in_order(raw, capsys, monkeypatch):
         "3. pick_arm.urdf: a <transmission> on shoulder_L and shoulder_R, e.g.",
         "4. pick_arm.urdf: correct the <inertial> of closing_link_L and closing_link_R",
         "5. optional: the missing mesh files",
-        "6. drake-rbfn mechanism init pick_arm.urdf --active shoulder_L,shoulder_R --task "
-        "BODY:X,Y,Z --plane yz",
+        "6. drake-rbfn mechanism init pick_arm.urdf " + " ".join(export.INIT) + " (the task: "
+        "the first loop cut's point, or any BODY:X,Y,Z; the guess: the closed pose found "
+        "farthest from a singularity (measures 0.14 or more), or the pose you want;",
         "7. each scenario: actuators: {torque_limit_Nm: .inf} (no limit)",
     ]
     assert len(steps) == len(starts), steps
@@ -84,18 +85,22 @@ def test_what_to_do_next_lists_the_fixes_in_order(raw, capsys, monkeypatch):
 
 
 def test_with_the_fixes_init_writes_a_clean_description_and_the_circle_tracks(tmp_path, capsys):
-    """docs/your_robot.md's edits, ``init`` with the motors guessed, then 0.5 s of its
-    computed-torque circle from rest (metrics over [0.25, 0.5] s, the start's transient
-    decayed at 60 rad/s): below 0.2 mm RMS (measured 0.009 / 0.048 mm; a wrong gain or a
-    saturated torque gives millimetres), and no saturation with the URDF's 1 N m lifted
-    (.inf, one value for both joints). With the URDF's limits the same run saturates (the
-    doc's 4 s run peaks at 1.7 N m): one warning says so."""
+    """docs/your_robot.md's edits, ``init`` as the first check says, then 0.5 s of its
+    computed-torque circle from rest (metrics over [0.25, 0.5] s: the start's transient has
+    decayed at 60 rad/s). What is left is the nominal model's error, its COMs x 0.9: ~10 % of
+    ~1 N m of gravity over Ma Kp ~ 0.03 kg m^2 x 3600 /s^2, ~1 mrad, ~0.3 mm at the 0.3 m
+    forearms; asserted 0.5 mm (measured 0.11 / 0.08 mm; the same run saturated at the URDF's
+    1 N m is 180 mm off). No saturation with the 1 N m lifted (.inf, one value for both
+    joints); with them the run saturates (it needs 1.7 N m) and one warning says so."""
     scenario = export.prepare(tmp_path)
     printed = capsys.readouterr().out.splitlines()
     assert "0 errors, 3 warnings" in printed  # the meshes (optional), the two placeholders
     report = check_mechanism(scenario.parent / "pick_arm.yaml", samples=0)
     assert not report.errors and report.assumed == []
-    np.testing.assert_allclose(report.reference_task, [0.08495, 0.4426], atol=1e-4)
+    # the guess the first check offered (export.INIT): closed as guessed, well clear of the
+    # singularities (init's own measures; the check's 0.14 was the smaller, type I)
+    np.testing.assert_allclose(report.reference_task, [-0.1179, 0.2973], atol=1e-4)
+    assert report.reference_singularity.minimum == pytest.approx(0.145, abs=5e-4)
     s = load_scenario(scenario)
     assert s.actuators.torque_limit_Nm == [np.inf] and s.plant.disturbance.magnitude_Nm == [
         0.2, 0.2]
@@ -103,7 +108,7 @@ def test_with_the_fixes_init_writes_a_clean_description_and_the_circle_tracks(tm
     with pytest.warns(UserWarning, match="5 visuals not found"):
         result = simulate(s)
     rms = result.metrics["ee_rms_error_m"]
-    assert max(rms.values()) < 2e-4, rms
+    assert max(rms.values()) < 5e-4, rms
     assert result.metrics["saturated_fraction"] == [0.0, 0.0]
     s.actuators.torque_limit_Nm = []  # the URDF's
     with pytest.warns(TorqueSaturationWarning, match="against the limit 1 on shoulder_"), \

@@ -131,3 +131,28 @@ def test_cli_help(command):
         capture_output=True, text=True, timeout=120,
     )
     assert proc.returncode == 0 and "usage: drake-rbfn" in proc.stdout
+
+
+def test_every_per_joint_field_takes_one_value_for_all_joints(tmp_path):
+    """A number (or a list of one) where a per-joint list is expected holds for every joint:
+    the profile's one-element lists and what the effort-limit warning suggests (.inf). The
+    sensors' and actuators' lists keep their one value and broadcast it where used."""
+    from drake_rbfn.scenario import PER_JOINT_FIELDS
+
+    for path in PER_JOINT_FIELDS:
+        *parents, name = path.split(".")
+        text = "controller: {kind: rbfn_full}\n" if "rbfn" in path else ""
+        nested = f"{{{name}: 2.5}}"
+        for part in reversed(parents):
+            nested = f"{{{part}: {nested}}}"
+        s = load_scenario(_write(tmp_path, text + nested[1:-1] + "\n"))
+        owner = s
+        for part in parents:
+            owner = getattr(owner, part)
+        assert getattr(owner, name) == [2.5, 2.5], path
+    s = load_scenario(_write(tmp_path, "actuators: {torque_limit_Nm: .inf, bandwidth_hz: 500}\n"
+                             "sensors: {position_noise_rad: 1e-4, velocity_filter_hz: [50]}\n"))
+    assert s.actuators.torque_limit_Nm == [math.inf] and s.actuators.bandwidth_hz == [500.0]
+    assert s.actuators.bandwidths(2).tolist() == [500.0, 500.0]
+    assert s.sensors.per_joint("position_noise_rad", 2).tolist() == [1e-4, 1e-4]
+    assert s.sensors.per_joint("velocity_filter_hz", 2).tolist() == [50.0, 50.0]

@@ -32,10 +32,11 @@ from pydrake.systems.framework import DiagramBuilder
 
 from .assembly import Closures, Mobility, close_loops, mobility
 from .description import LoopClosureDescription, description_path, load_description
-from .kinematics import NumericKinematics, SingularityMeasure
+from .kinematics import NumericKinematics, SingularityMeasure, TaskSpec
 from .mechanism import Mechanism, reference_configuration
 from .structure import (
     FIX_ORDER,
+    PLANES,
     JointLimits,
     Problem,
     actuated_joints,
@@ -149,6 +150,10 @@ class CheckReport:
     plane: str | None = None  # a URDF alone: the world plane its joints turn in (--plane)
     mobility: Mobility | None = None
     mobility_note: str = ""  # why the mobility was not analysed
+    # a URDF alone: a closed pose for init's --guess (joint -> positions, rad or m), and its
+    # smaller singularity measure
+    start: dict[str, list[float]] = field(default_factory=dict)
+    start_measure: float = 0.0
     task: str = ""  # the task and its frame, as a line
     task_plane: str = ""  # a planar task's plane in the world, as a line
     reference_task: tuple[float, ...] | None = None
@@ -416,7 +421,7 @@ def check_mechanism(
         if report.missing_transmissions:
             report.assumed.append(f"a <transmission> on {_and(report.missing_transmissions)}")
     elif report.loop_closures:
-        _urdf_mobility(report, analysis, seed)
+        _urdf_mobility(report, analysis, urdf_text, seed)
     report.add(limit_warnings(report.limits))
     report.add(collision_warnings(report.collisions))
     if description is None:
@@ -473,39 +478,77 @@ def _load(report: CheckReport, description, path: Path, urdf_text: str | None):
         return None
 
 
-def _closed_pose(closures: Closures, seed: int):
-    """A closed pose of the open chain: from its zero pose, else from :data:`CLOSING_TRIES`
-    random ones; None when none closes."""
+def _closed_poses(closures: Closures, seed: int, free_v=None) -> list[np.ndarray]:
+    """Closed poses of the open chain, moving the velocities ``free_v`` (default all): from
+    its zero pose and from :data:`CLOSING_TRIES` random ones (those velocities only)."""
     plant = closures.plant
     q0 = plant.GetDefaultPositions()
+    free = np.arange(plant.num_velocities()) if free_v is None else np.asarray(free_v, int)
     rng = np.random.default_rng(seed)
+    poses = []
     for k in range(CLOSING_TRIES + 1):
-        q = q0 if k == 0 else closures.step(q0, rng.uniform(-math.pi, math.pi,
-                                                             plant.num_velocities()))
-        closing = close_loops(closures, q, tolerance_m=1e-10)
+        dv = np.zeros(plant.num_velocities())
+        if k:
+            dv[free] = rng.uniform(-math.pi, math.pi, free.size)
+        closing = close_loops(closures, closures.step(q0, dv), free, tolerance_m=1e-10)
         if closing.closed:
-            return closing.q
-    return None
+            poses.append(closing.q)
+    return poses
 
 
-def _urdf_mobility(report: CheckReport, plant, seed: int) -> None:
+def _urdf_mobility(report: CheckReport, plant, urdf_text: str, seed: int) -> None:
     """A URDF without a description: its mobility with the joints on the base taken as the
     motors (the joints no closure determines then; not an over-actuation, which only the
-    description's choice of motors can be)."""
+    description's choice of motors can be), and a start for ``init`` (:func:`_start`)."""
     names = set()
     for c in report.loop_closures:
         names.update((c.body_A, c.body_B))
     if not all(plant.HasBodyNamed(n) for n in names):
         return  # Drake's parser names the body
     closures = Closures(plant, report.loop_closures)
-    q = _closed_pose(closures, seed)
-    if q is None:
+    poses = _closed_poses(closures, seed)
+    if not poses:
         report.mobility_note = (f"not analysed: the loops close neither from the zero pose nor "
                                 f"from {CLOSING_TRIES} random ones")
         return
-    report.mobility = mobility(closures, report.base_joints, q, seed=seed)
-    if report.mobility is not None:
-        report.add([p for p in mobility_problems(report.mobility) if p.element != "active_joints"])
+    m = report.mobility = mobility(closures, report.base_joints, poses[0], seed=seed)
+    if m is None:
+        return
+    report.add([p for p in mobility_problems(m) if p.element != "active_joints"])
+    if m.dof - len(m.to_fix) == len(report.base_joints) and len(m.to_fix) == m.locked_motions:
+        _start(report, make_open_chain_plant(with_assumed_fixes(
+            urdf_text, welds=report.unwelded_roots, fixed=m.to_fix)), seed)
+
+
+def _start(report: CheckReport, plant, seed: int) -> None:
+    """``report.start``: of the closed poses found (:func:`_closed_poses`) on ``plant`` (the
+    joints to fix fixed), the one farthest from a singularity (the larger smaller measure),
+    with the base joints as the motors and the first loop cut's point as the task (init's
+    default coordinates, in the plane of motion)."""
+    active, c = report.base_joints, report.loop_closures[0]
+    planar = report.plane is not None
+    coordinates = {(2, True): ("x", "y"), (3, True): ("x", "y", "phi"),
+                   (3, False): ("x", "y", "z")}.get((len(active), planar))
+    if coordinates is None:
+        return
+    R = RollPitchYaw(PLANES[report.plane] if planar else (0.0, 0.0, 0.0)).ToRotationMatrix()
+    task = TaskSpec(c.body_A, tuple(c.p_AP), coordinates,
+                    frame_rotation=tuple(R.matrix().ravel()))
+    best, best_measure = None, 0.0
+    for q in _closed_poses(Closures(plant, report.loop_closures), seed):
+        try:
+            measure = NumericKinematics(plant, report.loop_closures, active, task, q,
+                                        name="start").singularity(q).minimum
+        except ValueError:  # not a start the kinematics take
+            continue
+        if measure > best_measure:
+            best, best_measure = q, measure
+    if best is not None:
+        report.start = {
+            j.name(): [float(v) for v in best[j.position_start():
+                                               j.position_start() + j.num_positions()]]
+            for j in joints(plant) if j.num_positions()}
+        report.start_measure = best_measure
 
 
 def _check_description(report: CheckReport, plant, analysis, description, seed: int) -> None:
@@ -587,8 +630,9 @@ def _format(r: CheckReport) -> list[str]:
             which = f"{m.num_active} active joints" if r.description_path is not None else (
                 f"the {m.num_active} joints on the base taken as the motors "
                 f"({_named(r.base_joints)}; no description yet)")
+            start = "the reference" if r.description_path is not None else "a closed pose"
             out.append(f"mobility after closure: {m.dof} DoF (nv {m.num_velocities} - rank(dH/dv) "
-                       f"{m.rank} of {m.closure_rows} rows; a closed pose and "
+                       f"{m.rank} of {m.closure_rows} rows; {start} and "
                        f"{m.configurations - 1} random closed configurations) for {which}")
             out.append(f"undetermined joints: {_named(m.undetermined)}; unwelded roots: "
                        f"{_named(r.unwelded_roots)}; missing transmissions: "
@@ -663,8 +707,9 @@ def next_steps(r: CheckReport) -> list[str]:
         elif kind == "joints":
             m = r.mobility
             if m is not None and m.locked_motions:
+                them = "it" if len(m.to_fix) == 1 else "them"
                 steps.append(f"{urdf}: make {_and(m.to_fix)} type=\"fixed\" (no closure and no "
-                             "motor determines them)")
+                             f"motor determines {them})")
             if m is not None and m.dof < m.num_active:
                 steps.append(f"description: actuate {m.dof} joints, or remove a closure (the "
                              "ERROR active_joints line)")
@@ -697,9 +742,21 @@ def next_steps(r: CheckReport) -> list[str]:
         elif kind == "description" and r.description_path is None:
             plane = f" --plane {r.plane}" if r.plane not in (None, "xy") else ""
             motors = ",".join(r.base_joints) if r.base_joints else "J1,J2"
+            task = "BODY:X,Y,Z"
+            if r.loop_closures:
+                c = r.loop_closures[0]
+                task = f"{c.body_A}:{','.join(f'{v:g}' for v in c.p_AP)}"
+            guess = " ".join(f"{n}={','.join(f'{v:.2f}' for v in values)}"
+                             for n, values in r.start.items())
+            guess = f" --guess {guess}" if guess else ""
+            notes = ["the task: the first loop cut's point, or any BODY:X,Y,Z"] if \
+                r.loop_closures else []
+            notes.append(f"the guess: the closed pose found farthest from a singularity "
+                         f"(measures {r.start_measure:.2g} or more), or the pose you want" if guess
+                         else "--guess J=VALUE for the pose you want")
             steps.append(f"drake-rbfn mechanism init {_shown(r.urdf_path)} --active {motors} "
-                         f"--task BODY:X,Y,Z{plane} (it checks the description it writes; "
-                         "--guess J=VALUE if it asks)")
+                         f"--task {task}{plane}{guess} ({'; '.join(notes)}; it checks the "
+                         "description it writes)")
         elif kind == "description":
             fields = [n for n in names(kind) if n != "closed_form"]
             if "closed_form" in names(kind):

@@ -28,6 +28,7 @@ from .assembly import Closures, close_loops, mobility
 from .kinematics import TASK_COORDINATES, NumericKinematics, SingularityMeasure, TaskSpec
 from .mechanism import PLANAR_TOLERANCE
 from .structure import (
+    PLANES,
     Problem,
     actuator_problems,
     joints,
@@ -39,12 +40,6 @@ from .urdf import joint_names_in_file, make_open_chain_plant, read_loop_closures
 MARGIN_FRACTION = 0.25
 """The margins written: this fraction of each singularity measure at the closed pose."""
 
-PLANES = {
-    "xy": (0.0, 0.0, 0.0),  # the world's x-y plane (the task frame is the world's)
-    "xz": (math.pi / 2, 0.0, 0.0),  # T's x = world x, T's y = world z (up)
-    "yz": (math.pi / 2, 0.0, math.pi / 2),  # T's x = world y, T's y = world z (up)
-}
-"""``--plane``: the task frame's roll-pitch-yaw (rad) whose x-y plane is that world plane."""
 
 
 @dataclass(frozen=True)

@@ -31,6 +31,7 @@ May import: pydrake, NumPy and the modules of this package below :mod:`.mechanis
 from __future__ import annotations
 
 import math
+import re
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -115,15 +116,30 @@ def unwelded_problems(plant: MultibodyPlant) -> list[Problem]:
 
 
 def with_assumed_fixes(urdf_text: str, *, welds: Sequence[str] = (),
-                       transmissions: Sequence[str] = ()) -> str:
+                       transmissions: Sequence[str] = (), fixed: Sequence[str] = ()) -> str:
     """``urdf_text`` with :func:`weld_xml` for each link of ``welds`` and
-    :func:`transmission_xml` for each joint of ``transmissions``, before its ``</robot>``."""
+    :func:`transmission_xml` for each joint of ``transmissions`` (before its ``</robot>``), and
+    each joint of ``fixed`` made ``type="fixed"``."""
+    for joint in fixed:
+        def make_fixed(match: re.Match) -> str:
+            return re.sub(r'\btype\s*=\s*(["\'])[^"\']*\1', 'type="fixed"', match.group(0), count=1)
+
+        urdf_text = re.sub(rf'<joint\b[^>]*\bname\s*=\s*(["\']){re.escape(joint)}\1[^>]*>',
+                           make_fixed, urdf_text, count=1)
     added = "".join(f"  {weld_xml(link)}\n" for link in welds) + "".join(
         f"  {transmission_xml(joint)}\n" for joint in transmissions)
     if not added:
         return urdf_text
     end = urdf_text.rindex("</robot>")
     return urdf_text[:end] + added + urdf_text[end:]
+
+
+PLANES = {
+    "xy": (0.0, 0.0, 0.0),  # the world's x-y plane (the task frame is the world's)
+    "xz": (math.pi / 2, 0.0, 0.0),  # T's x = world x, T's y = world z (up)
+    "yz": (math.pi / 2, 0.0, math.pi / 2),  # T's x = world y, T's y = world z (up)
+}
+"""``--plane``: the task frame's roll-pitch-yaw (rad) whose x-y plane is that world plane."""
 
 
 def base_joints(plant: MultibodyPlant) -> list[str]:
