@@ -13,6 +13,7 @@ as the singularity measures, with the fixes assumed.
 from __future__ import annotations
 
 import re
+import shlex
 
 import numpy as np
 import pytest
@@ -21,6 +22,7 @@ import robots
 from conftest import load_script
 from drake_rbfn import cli, load_scenario, simulate
 from drake_rbfn.mechanisms.check import check_mechanism
+from drake_rbfn.mechanisms.description import models_dir
 from drake_rbfn.simulate import TorqueSaturationWarning
 
 export = load_script("scripts/make_cad_export.py")
@@ -75,7 +77,7 @@ def test_what_to_do_next_lists_the_fixes_in_order(raw, capsys, monkeypatch):
         "4. pick_arm.urdf: correct the <inertial> of closing_link_L and closing_link_R",
         "5. optional: the missing mesh files",
         "6. drake-rbfn mechanism init pick_arm.urdf " + " ".join(export.INIT) + " (the task: "
-        "the first loop cut's point, or any BODY:X,Y,Z; the guess: the closed pose found "
+        "a point the loop closures join, or any BODY:X,Y,Z; the guess: the closed pose found "
         "farthest from a singularity (measures 0.14 or more), or the pose you want;",
         "7. each scenario: actuators: {torque_limit_Nm: .inf} (no limit)",
     ]
@@ -139,3 +141,32 @@ def test_a_description_with_two_traps_is_checked_to_its_singularities(two_traps)
     assert "assumed below, as the ERRORs ask: base welded to the world; a <transmission> on " \
         "a2" in text
     assert text.endswith(f"drake-rbfn mechanism check {two_traps} again")
+
+
+def test_init_on_the_raw_export_points_to_the_check(raw, capsys, monkeypatch):
+    """init stops at the first of the file's errors; its line says where all of them are."""
+    monkeypatch.chdir(raw.parent)
+    assert cli.main(["mechanism", "init", "pick_arm.urdf", *export.INIT,
+                     "--out", str(raw.parent / "x.yaml")]) == 2
+    err = capsys.readouterr().err.splitlines()
+    assert len(err) == 1 and err[0].startswith(
+        "drake-rbfn: error: pick_arm.urdf: link frame: no joint attaches it to the world")
+    assert err[0].endswith("(drake-rbfn mechanism check pick_arm.urdf names every problem of "
+                           "the file, the fixes in order)")
+    assert not (raw.parent / "x.yaml").exists()
+
+
+def test_the_init_step_of_a_urdf_alone_runs_as_printed(tmp_path, capsys, monkeypatch):
+    """The packaged 3-RRR's URDF alone (three motors on the base, three loops, a platform):
+    the check's init step (the platform's point, x, y, phi, a start it closed) runs as
+    printed and writes a description that checks without an error."""
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "three_rrr.urdf").write_text((models_dir() / "three_rrr.urdf").read_text())
+    assert cli.main(["mechanism", "check", "three_rrr.urdf", "--samples", "0"]) == 0
+    out = capsys.readouterr().out.splitlines()
+    (step,) = [line for line in out if line.startswith("  1. drake-rbfn mechanism init")]
+    argv = shlex.split(step.removeprefix("  1. drake-rbfn ").split(" (")[0])
+    assert argv[:7] == ["mechanism", "init", "three_rrr.urdf", "--active", "a1,a2,a3", "--task",
+                        "platform:-0.0866025,-0.15,0"] and "x,y,phi" in argv
+    assert cli.main([*argv, "--samples", "0"]) == 0
+    assert check_mechanism(tmp_path / "three_rrr.yaml", samples=0).errors == []

@@ -254,7 +254,8 @@ def test_unknown_mechanism_is_a_one_line_error():
 def test_gains_sized_by_the_mechanism():
     s = load_scenario("delta_helix_ctc")
     s.controller.Kp = [7000.0, 7000.0]
-    with pytest.raises(ValueError, match=r"controller.Kp = \[7000.0, 7000.0\]: expected 3 values"):
+    with pytest.raises(ValueError,
+                       match=r"controller.Kp = \[7000.0, 7000.0\]: expected one value or 3"):
         validate_scenario(s)
     s = load_scenario("three_rrr_circle_ctc")
     s.initial_point_m = [0.0, 0.05]

@@ -75,6 +75,10 @@ close to the paper's 0.05 m circle."""
 PHI_SPREAD_RAD = 0.25
 """rad: a sampled point's ``phi`` within this of the reference's."""
 
+MIN_START_MEASURE = 1e-3
+"""A start offered for ``init`` has both singularity measures above this (none is offered
+otherwise: the task the check guessed is then not the mechanism's)."""
+
 CLOSING_TRIES = 20
 """Random poses (every velocity coordinate uniform in [-pi, pi]) from which a URDF without a
 description has its loops closed for the mobility analysis, after its zero pose."""
@@ -520,20 +524,34 @@ def _urdf_mobility(report: CheckReport, plant, urdf_text: str, seed: int) -> Non
             urdf_text, welds=report.unwelded_roots, fixed=m.to_fix)), seed)
 
 
+def _task_point(closures) -> tuple[str, tuple[float, ...]]:
+    """The body most loop closures name (a platform; of one closure, its body A) and its
+    point in the first of them: ``init``'s task offered."""
+    bodies = [b for c in closures for b in (c.body_A, c.body_B)]
+    body = max(dict.fromkeys(bodies), key=bodies.count)
+    c = next(c for c in closures if body in (c.body_A, c.body_B))
+    return body, tuple(c.p_AP if c.body_A == body else c.p_BQ)
+
+
+def _coordinates(report: CheckReport) -> tuple[str, ...] | None:
+    """The task coordinates ``init`` is offered: x, y for two motors in a plane; x, y, phi for
+    three; x, y, z for three in space."""
+    return {(2, True): ("x", "y"), (3, True): ("x", "y", "phi"), (3, False): ("x", "y", "z")
+            }.get((len(report.base_joints), report.plane is not None))
+
+
 def _start(report: CheckReport, plant, seed: int) -> None:
     """``report.start``: of the closed poses found (:func:`_closed_poses`) on ``plant`` (the
     joints to fix fixed), the one farthest from a singularity (the larger smaller measure),
-    with the base joints as the motors and the first loop cut's point as the task (init's
+    with the base joints as the motors and :func:`_task_point` as the task (init's
     default coordinates, in the plane of motion)."""
-    active, c = report.base_joints, report.loop_closures[0]
+    active, (body, point) = report.base_joints, _task_point(report.loop_closures)
     planar = report.plane is not None
-    coordinates = {(2, True): ("x", "y"), (3, True): ("x", "y", "phi"),
-                   (3, False): ("x", "y", "z")}.get((len(active), planar))
+    coordinates = _coordinates(report)
     if coordinates is None:
         return
     R = RollPitchYaw(PLANES[report.plane] if planar else (0.0, 0.0, 0.0)).ToRotationMatrix()
-    task = TaskSpec(c.body_A, tuple(c.p_AP), coordinates,
-                    frame_rotation=tuple(R.matrix().ravel()))
+    task = TaskSpec(body, point, coordinates, frame_rotation=tuple(R.matrix().ravel()))
     best, best_measure = None, 0.0
     for q in _closed_poses(Closures(plant, report.loop_closures), seed):
         try:
@@ -543,7 +561,7 @@ def _start(report: CheckReport, plant, seed: int) -> None:
             continue
         if measure > best_measure:
             best, best_measure = q, measure
-    if best is not None:
+    if best is not None and best_measure >= MIN_START_MEASURE:
         report.start = {
             j.name(): [float(v) for v in best[j.position_start():
                                                j.position_start() + j.num_positions()]]
@@ -744,16 +762,19 @@ def next_steps(r: CheckReport) -> list[str]:
             motors = ",".join(r.base_joints) if r.base_joints else "J1,J2"
             task = "BODY:X,Y,Z"
             if r.loop_closures:
-                c = r.loop_closures[0]
-                task = f"{c.body_A}:{','.join(f'{v:g}' for v in c.p_AP)}"
+                body, point = _task_point(r.loop_closures)
+                task = f"{body}:{','.join(f'{v:g}' for v in point)}"
             guess = " ".join(f"{n}={','.join(f'{v:.2f}' for v in values)}"
                              for n, values in r.start.items())
             guess = f" --guess {guess}" if guess else ""
-            notes = ["the task: the first loop cut's point, or any BODY:X,Y,Z"] if \
+            notes = ["the task: a point the loop closures join, or any BODY:X,Y,Z"] if \
                 r.loop_closures else []
             notes.append(f"the guess: the closed pose found farthest from a singularity "
                          f"(measures {r.start_measure:.2g} or more), or the pose you want" if guess
                          else "--guess J=VALUE for the pose you want")
+            coordinates = _coordinates(r)
+            if coordinates not in (None, ("x", "y")):
+                plane += f" --coordinates {','.join(coordinates)}"
             steps.append(f"drake-rbfn mechanism init {_shown(r.urdf_path)} --active {motors} "
                          f"--task {task}{plane}{guess} ({'; '.join(notes)}; it checks the "
                          "description it writes)")

@@ -56,7 +56,8 @@ class Draft:
 def _refuse(problems: Sequence[Problem], urdf_name: str) -> None:
     for p in problems:
         if p.severity == "ERROR":
-            raise ValueError(f"{urdf_name}: {p.message}")
+            raise ValueError(f"{urdf_name}: {p.message} (drake-rbfn mechanism check {urdf_name} "
+                             "names every problem of the file, the fixes in order)")
 
 
 def _number(v: float) -> str:
