@@ -75,12 +75,13 @@ def _write(tmp_path, text, name="case.yaml"):
         ("duration_s: -1\n", "duration_s = -1"),
         ("plant: {time_step_s: 0}\n", "plant.time_step_s = 0"),
         ("controller: {Kp: [6000, -1]}\n", "controller.Kp"),
-        ("controller: {K: [15]}\n", "controller.K"),
+        ("controller: {K: [15, 15, 15]}\n", "controller.K"),
         ("controller: {kind: pid}\n", "controller.kind = 'pid'"),
         ("plant: {kind: ode}\n", "plant.kind = 'ode'"),
         ("plant: {friction: {sign_width_rad_s: 0}}\n", "sign_width_rad_s"),
         ("controller: {rbfn: {initial_sigma: -0.1}}\n", "initial_sigma"),
-        ("controller: {rbfn: {learning_rate_weights: [0.1]}}\n", "learning_rate_weights"),
+        ("controller: {rbfn: {learning_rate_weights: [0.1, 0.1, 0.1]}}\n",
+         "learning_rate_weights"),
         ("trajectory: {radius_m: 0}\n", "trajectory.radius_m"),
         ("initial_point_m: [0.07]\n", "initial_point_m"),
         ("simulator: {accuracy: 0}\n", "simulator.accuracy"),
@@ -130,3 +131,28 @@ def test_cli_help(command):
         capture_output=True, text=True, timeout=120,
     )
     assert proc.returncode == 0 and "usage: drake-rbfn" in proc.stdout
+
+
+def test_every_per_joint_field_takes_one_value_for_all_joints(tmp_path):
+    """A number (or a list of one) where a per-joint list is expected holds for every joint:
+    the profile's one-element lists and what the effort-limit warning suggests (.inf). The
+    sensors' and actuators' lists keep their one value and broadcast it where used."""
+    from drake_rbfn.scenario import PER_JOINT_FIELDS
+
+    for path in PER_JOINT_FIELDS:
+        *parents, name = path.split(".")
+        text = "controller: {kind: rbfn_full}\n" if "rbfn" in path else ""
+        nested = f"{{{name}: 2.5}}"
+        for part in reversed(parents):
+            nested = f"{{{part}: {nested}}}"
+        s = load_scenario(_write(tmp_path, text + nested[1:-1] + "\n"))
+        owner = s
+        for part in parents:
+            owner = getattr(owner, part)
+        assert getattr(owner, name) == [2.5, 2.5], path
+    s = load_scenario(_write(tmp_path, "actuators: {torque_limit_Nm: .inf, bandwidth_hz: 500}\n"
+                             "sensors: {position_noise_rad: 1e-4, velocity_filter_hz: [50]}\n"))
+    assert s.actuators.torque_limit_Nm == [math.inf] and s.actuators.bandwidth_hz == [500.0]
+    assert s.actuators.bandwidths(2).tolist() == [500.0, 500.0]
+    assert s.sensors.per_joint("position_noise_rad", 2).tolist() == [1e-4, 1e-4]
+    assert s.sensors.per_joint("velocity_filter_hz", 2).tolist() == [50.0, 50.0]
