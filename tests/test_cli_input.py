@@ -224,6 +224,9 @@ def test_worker_counts_below_one_are_refused(command, expected, tmp_path, capsys
 # after "drake-rbfn: error: "). {tmp} in a command or a file is the test's folder.
 SCENARIO = "circle_ctc.yaml"  # a copy of the packaged scenario, then the bad line
 BAD_INPUTS = [
+    # an empty file is a mistake, not a run of every default
+    ({"case.yaml": ""}, ["simulate", "case.yaml"],
+     r"case\.yaml: the file is empty: expected a scenario$"),
     # a string where a number is expected: the field, not Python's float()
     ({"case.yaml": "sensors: {position_noise_rad: lots}\n"}, ["simulate", "case.yaml"],
      r"case\.yaml: sensors\.position_noise_rad = 'lots': expected a number or a list of "

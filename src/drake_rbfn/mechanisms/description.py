@@ -270,6 +270,8 @@ def load_typed(schema, *, path: Path | None = None, text: str | None = None, def
     if problems:
         raise ValueError("; ".join(problems))
     if data is None:
+        if path is not None:  # an empty file is a mistake, not "all defaults"
+            raise ValueError(f"the file is empty: expected {root}")
         data, changed = {}, True
     source = {"data": yaml_dump(data)} if changed else (
         {"data": text} if text is not None else {"filename": str(path)})
