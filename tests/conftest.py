@@ -20,6 +20,15 @@ MAX_SPEED = 3.0  # rad/s, random active velocities in [-MAX_SPEED, MAX_SPEED]
 SEED = 20140137  # fixed seed: Neurocomputing 137 (2014)
 
 
+def pytest_configure(config):
+    """The regressor cache of the test session in a folder of its own (a fresh one per run,
+    unless DRAKE_RBFN_CACHE is set): tests neither read a user's entries nor leave any."""
+    if not os.environ.get("DRAKE_RBFN_CACHE"):
+        import tempfile
+
+        os.environ["DRAKE_RBFN_CACHE"] = tempfile.mkdtemp(prefix="drake_rbfn_cache_")
+
+
 def in_ci() -> bool:
     """True when the environment variable CI is set (the CI runner sets CI=true)."""
     return os.environ.get("CI", "").strip().lower() not in ("", "0", "false", "no")

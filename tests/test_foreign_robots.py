@@ -354,14 +354,16 @@ def test_auto_takes_a_route_that_builds_in_seconds(nominal, name):
 def test_progress_lines_for_a_long_build(nominal, monkeypatch):
     """A build expected to take longer than PROGRESS_AFTER_S says so when it starts and when
     it ends, with its time; one found to take longer says when it ends; a short one prints
-    nothing."""
+    nothing (builds: the disk cache is off)."""
     dynamics = nominal["tiny_fivebar"].dynamics
     lines: list[str] = []
-    ActiveJointRegressor(dynamics, method="symbolic", name="tiny", log=lines.append)
+    ActiveJointRegressor(dynamics, method="symbolic", name="tiny", log=lines.append,
+                         cache=False)
     assert lines == []
     # expected long (the estimate x 1e5: 6e3 s), built in 0.03 s
     monkeypatch.setattr(regressor_module, "SYMBOLIC_SECONDS_PER_TERM", 150.0)
-    ActiveJointRegressor(dynamics, method="symbolic", name="tiny", log=lines.append)
+    ActiveJointRegressor(dynamics, method="symbolic", name="tiny", log=lines.append,
+                         cache=False)
     assert len(lines) == 2
     assert re.fullmatch(r"regressor of tiny: building the symbolic route \(4 bodies, depth 2, "
                         r"planar frames\), estimated 6\.3e\+03 s; regressor: per_body .*",
@@ -371,7 +373,8 @@ def test_progress_lines_for_a_long_build(nominal, monkeypatch):
     # found long (any build is longer than 0 s), not announced
     lines.clear()
     monkeypatch.setattr(regressor_module, "PROGRESS_AFTER_S", 0.0)
-    ActiveJointRegressor(dynamics, method="per_body", name="tiny", log=lines.append)
+    ActiveJointRegressor(dynamics, method="per_body", name="tiny", log=lines.append,
+                         cache=False)
     assert len(lines) == 1
     assert re.fullmatch(r"regressor of tiny: per_body route built in \d+\.\d s "
                         r"\(8 inertial parameters\)", lines[0])
