@@ -1098,3 +1098,39 @@ def test_a_sampled_step_past_a_bound_stops_on_it(law):
     # ... and where it did not cross, the update is the Euler step
     np.testing.assert_allclose(updated, onto_bounds(bank, euler), rtol=0,
                                atol=1e-14 * np.abs(euler).max())
+
+
+# --- the compiled law and activations ----------------------------------------------------------
+@pytest.mark.parametrize(("law", "tune", "bias", "bounds"), [
+    ("paper", True, False, {}),  # the paper's laws (30)-(32), fully tuned
+    ("paper", False, False, {}),  # weights only
+    ("gradient", True, True, {}),  # the Lyapunov laws with a bias unit
+    ("gradient", True, False, {"sigma_min": 0.3, "sigma_max": 0.9, "initial_sigma": 0.5,
+                               "centre_bound": 1.05,
+                               "weight_bound": 3.0}),  # every projection, states in its layers
+    ("gradient", False, True, {"weight_bound": 3.0}),
+])
+def test_the_compiled_law_is_the_numpy_law(law, tune, bias, bounds, rng):
+    """RbfnBank's law and activations (one compiled call each) against the NumPy forms of the
+    same arithmetic (_law_numpy, and the module's activations / output), at random states
+    with some parameters in the projection's layers and beyond its bounds: round-off (1e-13
+    of each rate's scale: a handful of ulps through the few sums)."""
+    config = make_config(law=law, bias_unit=bias, **bounds)
+    bank = RbfnBank(config, NA, tune_centres_and_sigmas=tune)
+    context = bank.CreateDefaultContext()
+    for _ in range(4):
+        W, c, sigma = random_state(bank, rng)
+        if bias:
+            W = np.concatenate([W, rng.uniform(-1, 1, (NA, 1))], axis=1)
+        W *= 1.6  # some weights' norms in (and past) the ball's layer
+        context.SetContinuousState(bank.pack(W, c, sigma))
+        e, edot, r = rng.uniform(-1, 1, (3, NA))
+        fix_inputs(bank, context, e, edot, r)
+        terms = bank._terms(context)
+        want = bank._law_numpy(terms, r)
+        np.testing.assert_allclose(bank._law(terms, r), want, rtol=0,
+                                   atol=1e-13 * np.abs(want).max())
+        x_in = np.stack([e, edot], axis=-1)
+        R = activations(x_in, c, sigma)
+        y = output(W[:, : bank.num_units], R) + (W[:, -1] if bias else 0.0)
+        np.testing.assert_allclose(bank.get_output_port(0).Eval(context), y, rtol=1e-13)

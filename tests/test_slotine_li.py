@@ -155,6 +155,22 @@ def test_signals_from_sliding_reference(nominal, workspace_states, rng):
     )
 
 
+def test_the_compiled_law_is_the_projected_formula(controller):
+    """The block's law (one compiled call) against its NumPy form, project(theta, -Gamma Y^T
+    r), at random parameters inside, in the layers and beyond the bounds: the same terms,
+    the sum Y^T r in another order (1e-14 of the rate's scale)."""
+    rng = np.random.default_rng(5)
+    lo, hi, layer = controller.lower, controller.upper, controller.layer
+    p = lo.size
+    for where in (0.5, 0.02, -0.02, 1.02):  # inside, in a lower layer, beyond each bound
+        theta = lo + where * (hi - lo) + 0.01 * (hi - lo) * rng.normal(size=p)
+        na = controller.get_input_port(0).size()
+        Y, r = rng.normal(size=(na, p)), rng.normal(size=na)
+        want = project(theta, -controller.gamma * (Y.T @ r), lo, hi, layer)
+        np.testing.assert_allclose(controller.rate(theta, Y, r), want, rtol=0,
+                                   atol=1e-14 * np.abs(want).max())
+
+
 # --------------------------------------------------------------------- projection
 def test_projection_blocks_outward_rates_at_the_bounds(controller):
     lo, hi, layer = controller.lower, controller.upper, controller.layer

@@ -956,12 +956,12 @@ class ActiveJointRegressor:
         self.parameter_names = names
         self.num_parameters = len(names)
         self._eps = float(self.columns.friction_sign_width_rad_s)
-        # the compiled model's raw regressor mapped onto the route's parameters, where the
-        # mechanism has no closed form (whose Psi and Psidot with the route's own
-        # evaluation are as fast); None: the route's own evaluation, below
+        # the compiled model's raw regressor mapped onto the route's parameters (one call a
+        # step; the closed form's Psi and Psidot with the route's own evaluation took 1.3 x
+        # longer on the five-bar); None: the route's own evaluation, below
         self.compiled = None
         self._raw_to_lumped = None
-        chain = getattr(dynamics, "compiled", None) if closed_form is None else None
+        chain = getattr(dynamics, "compiled", None)
         if chain is not None:
             R = cached[1] if cached is not None else None
             if R is None or R.shape != (10 * chain.num_bodies, self.num_inertial):

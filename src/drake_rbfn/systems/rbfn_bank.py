@@ -308,7 +308,7 @@ class RbfnConfig:
         if np.abs(self.initial_centres_array()).max() > self.centre_bound:
             raise ValueError(
                 f"RbfnConfig centre_bound = {self.centre_bound!r}: the initial centres reach "
-                f"{np.abs(self.initial_centres_array()).max()!r}, expected them inside"
+                f"{float(np.abs(self.initial_centres_array()).max())!r}, expected them inside"
             )
         if abs(self.initial_weight) * math.sqrt(self.num_weights) > self.weight_bound:
             raise ValueError(
@@ -570,6 +570,11 @@ class RbfnBank(LeafSystem):
         self._neg_g1_w = -np.repeat(self._g1, M)
         self._neg_g2_c = -np.repeat(self._g2, L * d)
         self._neg_g3_u = -np.repeat(self._g3, L)
+        # the law and the activations run compiled (adaptive_kernels: one call each; Numba
+        # loaded here, when a bank is built)
+        from . import adaptive_kernels
+
+        self._kernels = adaptive_kernels
 
         self._signal_ports = {
             name: self.DeclareVectorInputPort(name, self._na) for name in config.signals()
@@ -579,6 +584,18 @@ class RbfnBank(LeafSystem):
         x0 = self.initial_state()
         self._W0, self._c0, self._s0 = (a.copy() for a in self.unpack(x0))
         self._c0_flat, self._s0_flat = self._c0.ravel(), self._s0.ravel()
+        box = self._box_bounds if self._box_bounds is not None else (np.zeros(0),) * 3
+        self._law_constants = (
+            self._offsets[0], self._offsets[1], self._d, self._gradient, self._tune,
+            self._bias, self._minus_rate, self._joint_of_entry, self._joint_of_w,
+            np.asarray(self._g1, dtype=float) * np.ones(self._na), self._gauss_of_w,
+            self._unit_of_c, self._joint_of_c, self._joint_of_unit, self._neg_g1_w,
+            self._neg_g2_c, self._neg_g3_u,
+            np.array([config.leakage_weights, config.leakage_centres, config.leakage_sigmas],
+                     dtype=float),
+            self._c0_flat, self._s0_flat,
+            np.array([config.weight_bound, config.projection_layer * config.weight_bound]),
+            *box)
         if self._period > 0:  # sampled: the law stepped by forward Euler once a period
             state_index = self.DeclareDiscreteState(BasicVector(x0))
             self.DeclarePeriodicDiscreteUpdateEvent(self._period, 0.0, self._update)
@@ -714,14 +731,20 @@ class RbfnBank(LeafSystem):
 
     def _terms(self, context, *, activations: bool = True) -> tuple:
         """What the output and the law use at ``context``: the state vector x (its variances
-        checked), ``x_ik - c_ijk`` (flat like c), ``d2 = ||x_i - c_ij||^2`` (Na L,) and, with
-        ``activations``, the activations (:meth:`_activations`; else None). Read-only: the
-        sampled mode shares them between the output and the update."""
+        checked), ``x_ik - c_ijk`` (flat like c), ``d2 = ||x_i - c_ij||^2`` (Na L,) and the
+        activations (:meth:`_activations`'s; one compiled call,
+        :func:`~drake_rbfn.systems.adaptive_kernels.rbfn_terms`). Read-only: the sampled mode
+        shares them between the output and the update. (``activations``: unused, kept for
+        the callers that need no activations; the call computes them at no extra cost.)"""
         x = self._state(context)
         self._check_sigma(context, x)
-        diff = self._input_minus_centres(context, x)
-        d2 = self._sum_over_inputs(diff * diff)
-        return x, diff, d2, self._activations(x, d2) if activations else None
+        X = np.concatenate([port.Eval(context) for port in self._inputs])  # x_ik at k Na + i
+        if self._scaled:
+            X /= self._scale_flat  # x = signal / scale (a scale of 1 is exact)
+        nw, nc = self._offsets
+        diff, d2, R = self._kernels.rbfn_terms(x, X, self._input_of_c, nw, nc, self._d,
+                                               self._gauss_of_w, self._bias)
+        return x, diff, d2, R
 
     def _state(self, context) -> np.ndarray:
         """The parameters' state vector, continuous or (sampled) discrete."""
@@ -731,7 +754,7 @@ class RbfnBank(LeafSystem):
 
     def _calc_y(self, context, y):
         x, _, _, R = self._shared_terms(context)
-        out = (R * x[: R.size]).reshape(self._na, self._M).sum(axis=1)  # sum_j w_ij R_ij
+        out = self._kernels.rbfn_output(x, R, self._na)  # sum_j w_ij R_ij
         if self._robust:
             k, phi = self._config.robust_gain, self._config.robust_width
             out -= k * np.clip(self._r.Eval(context) / phi, -1.0, 1.0)
@@ -775,8 +798,18 @@ class RbfnBank(LeafSystem):
 
     def _law(self, terms, r) -> np.ndarray:
         """The adaptation law's rate at the :meth:`_terms` of a state (either mode) and the
-        sliding variable ``r``, projection included."""
+        sliding variable ``r``, projection included: one compiled call
+        (:func:`~drake_rbfn.systems.adaptive_kernels.rbfn_rate`), the arithmetic of
+        :meth:`_law_numpy`."""
+        x, diff, d2, R = terms
+        return self._kernels.rbfn_rate(x, diff, d2, R, np.asarray(r, dtype=float),
+                                       *self._law_constants)
+
+    def _law_numpy(self, terms, r) -> np.ndarray:
+        """:meth:`_law` in NumPy: the reference the compiled law is tested against
+        (``tests/test_rbfn_bank.py``)."""
         x, _, _, R = terms
+        x = x.copy()  # _project_in_place reads x; the terms are shared read-only
         if self._gradient:
             out = self._gradient_law(terms, r)
         else:

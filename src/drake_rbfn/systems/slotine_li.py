@@ -180,6 +180,9 @@ class SlotineLiController(LeafSystem):
                 "(0: continuous)"
             )
         self._period = float(sample_period_s)
+        from . import adaptive_kernels  # the law in compiled code (Numba: loaded on use)
+
+        self._kernels = adaptive_kernels
         config.validate()
         self._config = config
         dynamics = nominal.dynamics
@@ -273,13 +276,15 @@ class SlotineLiController(LeafSystem):
         return context.get_continuous_state_vector().CopyToVector()
 
     def _calc_tau(self, context, output):
-        theta = self._theta(context)
-        output.SetFromVector(self._regressor(context) @ theta)
+        output.SetFromVector(self._regressor(context) @ self._theta(context))
 
     def rate(self, theta, Y, r) -> np.ndarray:
-        """theta_hat_dot = project(theta, -Gamma Y^T r) at given theta, Y (Na x p), r."""
-        phi = -self.gamma * (np.asarray(Y).T @ np.asarray(r, dtype=float))
-        return project(theta, phi, self.lower, self.upper, self.layer)
+        """theta_hat_dot = project(theta, -Gamma Y^T r) at given theta, Y (Na x p), r (one
+        compiled call, :func:`~drake_rbfn.systems.adaptive_kernels.slotine_li_rate`; the
+        NumPy form is :func:`project`)."""
+        return self._kernels.slotine_li_rate(
+            np.asarray(theta, dtype=float), np.asarray(Y, dtype=float),
+            np.asarray(r, dtype=float), self.gamma, self.lower, self.upper, self.layer)
 
     def DoCalcTimeDerivatives(self, context, derivatives):
         if self._period > 0:
@@ -293,10 +298,10 @@ class SlotineLiController(LeafSystem):
         ``theta+ = clip(theta + T rate, lower, upper)`` (the smooth projection keeps the
         continuous flow in the box, but one Euler step of a large rate can jump past a bound;
         inside the box the clip is the identity)."""
-        theta = context.get_discrete_state(0).CopyToVector()
-        rate = self.rate(theta, self._regressor(context), self._r.Eval(context))
-        theta += self._period * rate
-        np.clip(theta, self.lower, self.upper, out=theta)
+        theta = self._kernels.slotine_li_step(
+            context.get_discrete_state(0).CopyToVector(), self._regressor(context),
+            self._r.Eval(context), self.gamma, self.lower, self.upper, self.layer,
+            self._period)
         discrete_state.get_mutable_vector(0).SetFromVector(theta)
 
     def mass_matrix_at(self, q_a, theta) -> np.ndarray:
