@@ -2,7 +2,7 @@
 
 The graph is read from the source (``scripts/import_graph.py``, the analysis that
 ``tests/test_layers.py`` checks). Each layer is a box holding its modules
-(``mechanisms.fivebar`` and ``studies.sweep`` in boxes of their own), stacked bottom to top:
+(``mechanisms.fivebar``, ``studies.sweep`` and ``wire`` in boxes of their own), stacked bottom to top:
 mechanisms, systems, the pipeline, viz, studies, cli, and the facade
 (``drake_rbfn/__init__.py``). Thin arrows are the imports inside a layer (importer ->
 imported); one thick arrow between two boxes stands for every import from one layer into the
@@ -30,13 +30,14 @@ OUT = Path(__file__).resolve().parents[1] / "docs" / "figures" / "architecture.s
 TITLES = {
     "mechanisms": "mechanisms: a mechanism as data and its mathematics",
     "systems": "systems: the closed loop's LeafSystems",
-    "pipeline": "pipeline: scenario -> plants, diagram -> simulate, metrics",
+    "pipeline": "pipeline: scenario -> plants, diagram -> simulate, metrics; the wire",
     "viz": "viz: figures, diagram pictures, animations",
     "studies": "studies: reproduce, compare, analysis, demo, sweep, tune",
     "cli": "cli: the drake-rbfn command",
     "facade": "facade: the public names",
 }
-SUBPACKAGES = {"mechanisms": f"{ig.CLOSED_FORMS}", "studies": f"{ig.PACKAGE}.studies.sweep"}
+SUBPACKAGES = {"mechanisms": f"{ig.CLOSED_FORMS}", "studies": f"{ig.PACKAGE}.studies.sweep",
+               "pipeline": f"{ig.PACKAGE}.wire"}
 """The nested box of a layer: the modules of this subpackage."""
 COLOURS = {"mechanisms": "#e8f1fa", "systems": "#eaf6ea", "pipeline": "#fdf3e1",
            "viz": "#f6eaf6", "studies": "#fbeaea", "cli": "#eeeeee", "facade": "#ffffff"}
@@ -93,15 +94,14 @@ def architecture(graph: ig.Graph) -> pydot.Dot:
         box = pydot.Cluster(name, label=TITLES[name], style="rounded,filled",
                             fillcolor=COLOURS[name], color="#606060", fontname="Helvetica",
                             fontsize="12", labeljust="l", id=f"cluster-{name}")
+        prefix = ig.PACKAGE if name in ("pipeline", "cli", "facade") else f"{ig.PACKAGE}.{name}"
         inner_name = SUBPACKAGES.get(name)
         inner = None
         if inner_name and any(ig.inside(m, inner_name) for m in members):
-            inner = pydot.Cluster(inner_name.replace(".", "_"), label=_label(inner_name,
-                                  f"{ig.PACKAGE}.{name}"), style="rounded,dashed",
-                                  color="#606060", fontname="Helvetica", fontsize="11",
-                                  id=f"cluster-{inner_name}")
+            inner = pydot.Cluster(inner_name.replace(".", "_"), label=_label(inner_name, prefix),
+                                  style="rounded,dashed", color="#606060", fontname="Helvetica",
+                                  fontsize="11", id=f"cluster-{inner_name}")
             box.add_subgraph(inner)
-        prefix = ig.PACKAGE if name in ("pipeline", "cli", "facade") else f"{ig.PACKAGE}.{name}"
         top, bottom = f"top_{name}", f"bottom_{name}"
         box.add_node(pydot.Node(top, **invisible))
         box.add_node(pydot.Node(bottom, **invisible))

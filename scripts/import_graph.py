@@ -11,7 +11,8 @@ importing only its own and those below it:
   which registers the closed forms (``CLOSED_FORMS``);
 * ``systems`` - ``drake_rbfn.systems``, the LeafSystems;
 * ``pipeline`` - the top-level modules other than ``cli``: ``scenario``, ``plants``,
-  ``diagram``, ``simulate``, ``metrics`` and any new one;
+  ``diagram``, ``simulate``, ``metrics`` and any new one; and ``drake_rbfn.wire``, the
+  station and the controller as two processes over LCM;
 * ``viz`` - ``drake_rbfn.viz``;
 * ``studies`` - ``drake_rbfn.studies``;
 * ``cli`` - ``drake_rbfn.cli``;
@@ -40,6 +41,7 @@ LAYERS = ("mechanisms", "systems", "pipeline", "viz", "studies", "cli", "facade"
 """The layers, bottom to top."""
 
 _SUBPACKAGES = ("mechanisms", "systems", "viz", "studies")  # a layer each
+_PIPELINE_SUBPACKAGES = ("wire",)  # subpackages in the pipeline layer
 CLOSED_FORMS = f"{PACKAGE}.mechanisms.fivebar"
 """The closed forms inside ``mechanisms``: imported by the rest only from REGISTRY."""
 REGISTRY = f"{PACKAGE}.mechanisms.mechanism"
@@ -241,6 +243,8 @@ def layer_of(name: str, modules: dict[str, Module]) -> str | None:
         return parts[1]
     if parts[1] == "cli":
         return "cli"
+    if parts[1] in _PIPELINE_SUBPACKAGES:
+        return "pipeline"
     top = f"{PACKAGE}.{parts[1]}"
     if top in modules and not modules[top].is_package:
         return "pipeline"

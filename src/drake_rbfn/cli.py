@@ -340,6 +340,141 @@ def _cmd_mechanism_init(args) -> int:
     return report.exit_status
 
 
+def _wire_scenario(args):
+    """The scenario of a wire command: ``_scenario_from_args`` and ``--sample-period``."""
+    from .scenario import validate_scenario
+
+    scenario = _scenario_from_args(args)
+    if args.sample_period:
+        scenario.controller.sample_period_s = args.sample_period
+        validate_scenario(scenario)
+    return scenario
+
+
+def _open_lcm(url: str):
+    """``lcm.LCM(url)``; a bad URL is a one-line ``ValueError``."""
+    import lcm
+
+    try:
+        return lcm.LCM(url)
+    except RuntimeError:
+        raise ValueError(f"--lcm {url!r}: LCM cannot open it; expected e.g. memq:// or "
+                         "udpm://239.255.76.67:7667?ttl=0") from None
+
+
+def _terminate_as_interrupt() -> None:
+    """SIGTERM (``kill``, ``drake-rbfn wire`` stopping a process) ends a wire process as
+    Ctrl-C does: its outputs and log are written and closed on the way out."""
+    import signal
+
+    def stop(signum, frame):
+        raise KeyboardInterrupt
+
+    signal.signal(signal.SIGTERM, stop)
+
+
+def _cmd_robot(args) -> int:
+    from .wire.realtime import WireError, set_fifo_priority
+    from .wire.robot import Robot, run_robot, summary_line, write_robot_outputs
+
+    scenario = _wire_scenario(args)
+    lc = _open_lcm(args.lcm)
+    set_fifo_priority(args.rt_priority)
+    robot = Robot(scenario, lc, watchdog_periods=args.watchdog_periods,
+                  realtime_rate=args.realtime, say=lambda line: print(line, flush=True))
+    print(f"robot: {scenario.name} ({scenario.plant.kind} plant, sensors at "
+          f"{1 / robot.period_s:g} Hz, {scenario.duration_s:g} s at {args.realtime:g} x real "
+          f"time) on {args.lcm}; waiting for the controller", flush=True)
+    _terminate_as_interrupt()
+    status = 0
+    try:
+        run_robot(robot, lc, startup_timeout_s=args.startup_timeout)
+    except WireError as error:
+        print(error, file=sys.stderr, flush=True)
+        return 1
+    except KeyboardInterrupt:
+        print(f"robot: interrupted at t = {robot.k * robot.period_s:.6g} s", flush=True)
+        status = 130
+        if not robot.log.t:
+            return status
+        robot.finish()
+    paths = write_robot_outputs(robot, args.out)
+    print(f"wrote {', '.join(map(str, paths))}")
+    print(summary_line(robot), flush=True)
+    return status
+
+
+def _cmd_control(args) -> int:
+    from .wire.control import WireController, run_controller, write_controller_outputs
+    from .wire.realtime import WireError, set_fifo_priority
+
+    scenario = _wire_scenario(args)
+    lc = _open_lcm(args.lcm)
+    set_fifo_priority(args.rt_priority)
+    log = None
+    if args.log:
+        import lcm
+
+        args.log.parent.mkdir(parents=True, exist_ok=True)
+        log = lcm.EventLog(str(args.log), "w", overwrite=True)
+    _terminate_as_interrupt()
+    status, stop = 0, ""
+    try:
+        controller = WireController(scenario, lc, log=log, realtime_rate=args.realtime,
+                                    say=lambda line: print(line, flush=True))
+        print(f"control: {scenario.name} ({scenario.controller.kind}, every "
+              f"{controller.period_s * 1e3:g} ms) on {args.lcm}"
+              + (f", logging to {args.log}" if log else "") + "; waiting for status",
+              flush=True)
+        stop = run_controller(controller, lc, startup_timeout_s=args.startup_timeout,
+                              stop_after_s=args.stop_after)
+    except WireError as error:
+        print(error, file=sys.stderr, flush=True)
+        return 1
+    except KeyboardInterrupt:
+        stop, status = "control: interrupted", 130
+    finally:
+        if log is not None:
+            log.close()
+    print(stop, flush=True)
+    paths = write_controller_outputs(controller, args.out, stop=stop)
+    print(f"wrote {', '.join(map(str, paths))}")
+    print(controller.summary_line(), flush=True)
+    return status
+
+
+def _cmd_replay(args) -> int:
+    from .wire.replay import replay
+
+    scenario = _wire_scenario(args)
+    result = replay(args.log, scenario)
+    for line in result.lines:
+        print(f"  (the controller said) {line}")
+    print(result.line())
+    return 0 if result.identical else 1
+
+
+def _cmd_wire(args) -> int:
+    from .studies.wire import run_wire
+    from .wire.realtime import WireError
+
+    scenario = _wire_scenario(args)
+    try:
+        report = run_wire(scenario, args.out, lcm_url=args.lcm, realtime_rate=args.realtime,
+                          rt_priority=args.rt_priority,
+                          say=lambda line: print(line, flush=True))
+    except WireError as error:
+        print(error, file=sys.stderr, flush=True)
+        return 1
+    c, r = report["controller"], report["robot"]
+    print(f"wire: {c['late_steps']} late steps ({100 * c['late_fraction']:.3g} %), "
+          f"{r['stale_samples']} stale samples ({100 * r['stale_fraction']:.3g} %), wire delay "
+          f"median {r.get('wire_delay_median_s', float('nan')) * 1e6:.0f} us; RMS error "
+          f"{100 * report['comparison']['relative_difference']:+.3g} % against in process; "
+          + ("replay bit for bit" if report["replay"]["identical"] else "replay differs"))
+    return 0 if report["replay"]["identical"] else 1
+
+
 def _add_scenario_arguments(parser) -> None:
     parser.add_argument("scenario", help="scenario name (e.g. circle_full) or YAML file")
     parser.add_argument("--plant", choices=["sap", "reduced"], default=None)
@@ -534,6 +669,83 @@ def make_parser() -> argparse.ArgumentParser:
     ini.add_argument("--samples", type=int, default=50,
                      help="task points of the check's sampled workspace (default 50)")
     ini.set_defaults(func=_cmd_mechanism_init)
+
+    def wire_scenario(parser, *, duration=True):
+        parser.add_argument("scenario", help="scenario name (e.g. circle_ctc) or YAML file")
+        parser.add_argument("--sample-period", type=_positive_float, default=None,
+                            help="controller.sample_period_s, s: the controller's and the "
+                            "sensors' period (the wire needs a sampled controller)")
+        parser.add_argument("--profile", default=None,
+                            help="apply a profile (e.g. hardware: scenarios/profiles/)")
+        parser.add_argument("--plant", choices=["sap", "reduced"], default=None)
+        parser.add_argument("--time-step", type=_positive_float, default=None,
+                            help="SAP step, s")
+        parser.add_argument("--duration", type=_positive_float, default=None,
+                            help="simulated time, s" if duration else
+                            "the scenario's duration, s (as the robot's: it sizes designed gains)")
+
+    rob = sub.add_parser(
+        "robot", help="run the station (plant, sensors, actuators) in real time on LCM: status "
+        "out, commands in, a watchdog")
+    wire_scenario(rob)
+    rob.add_argument("--lcm", required=True, metavar="URL",
+                     help="the LCM URL (e.g. udpm://239.255.76.67:7667?ttl=0; memq:// is one "
+                     "process only)")
+    rob.add_argument("--realtime", type=_positive_float, default=1.0,
+                     help="simulated s per wall s (default 1: real time)")
+    rob.add_argument("--watchdog-periods", type=int, default=10,
+                     help="samples without a fresh command before zero torque (default 10)")
+    rob.add_argument("--startup-timeout", type=_positive_float, default=60.0,
+                     help="s to wait for the controller's first command (default 60)")
+    rob.add_argument("--rt-priority", type=int, default=0, metavar="N",
+                     help="run under SCHED_FIFO at priority N (1-99; needs root); default 0: "
+                     "ordinary scheduling")
+    rob.add_argument("--out", type=Path, default=Path("out"),
+                     help="folder of NAME_robot_timeseries.npz and NAME_robot.json")
+    rob.set_defaults(func=_cmd_robot)
+
+    con = sub.add_parser(
+        "control", help="run the controller alone on LCM: one step per status, its command "
+        "out, a deadline monitor")
+    wire_scenario(con, duration=False)
+    con.add_argument("--lcm", required=True, metavar="URL", help="the LCM URL (as the robot's)")
+    con.add_argument("--log", type=Path, default=None,
+                     help="write an LCM log (lcm-logplayer's format) of every status and command")
+    con.add_argument("--realtime", type=_positive_float, default=1.0,
+                     help="the robot's real-time rate: the deadlines are periods / this")
+    con.add_argument("--stop-after", type=_positive_float, default=0.5,
+                     help="s without status after which the controller stops (default 0.5)")
+    con.add_argument("--startup-timeout", type=_positive_float, default=60.0,
+                     help="s to wait for the first status (default 60)")
+    con.add_argument("--rt-priority", type=int, default=0, metavar="N",
+                     help="run under SCHED_FIFO at priority N (1-99; needs root); default 0: "
+                     "ordinary scheduling")
+    con.add_argument("--out", type=Path, default=Path("out"),
+                     help="folder of NAME_control.json and NAME_control_steps.npz")
+    con.set_defaults(func=_cmd_control)
+
+    rpl = sub.add_parser(
+        "replay", help="drive the controller offline from a control --log and check that it "
+        "gives the logged commands bit for bit")
+    rpl.add_argument("log", type=Path, help="the LCM log of drake-rbfn control --log")
+    wire_scenario(rpl, duration=False)
+    rpl.set_defaults(func=_cmd_replay)
+
+    wir = sub.add_parser(
+        "wire", help="run the robot and the controller as two processes over LCM (in a private "
+        "network namespace) and compare with the in-process sampled loop")
+    wire_scenario(wir)
+    wir.add_argument("--lcm", default=None, metavar="URL",
+                     help="use this LCM URL instead of a private network namespace")
+    wir.add_argument("--realtime", type=_positive_float, default=1.0,
+                     help="simulated s per wall s (default 1: real time)")
+    wir.add_argument("--rt-priority", type=int, default=50, metavar="N",
+                     help="both processes under SCHED_FIFO at priority N (default 50; 0: "
+                     "ordinary scheduling)")
+    wir.add_argument("--out", type=Path, default=Path("out/wire"),
+                     help="output folder: wire.json, wire_timing.png, control.lcmlog, both "
+                     "processes' outputs")
+    wir.set_defaults(func=_cmd_wire)
     return parser
 
 

@@ -254,3 +254,34 @@ def plot_joint_references(t, q_d, v_d, vdot_d, *, title: str = "") -> plt.Figure
     axes[0].set_title(title or "Joint references from the task-space path (exact IK)")
     fig.tight_layout()
     return fig
+
+
+def plot_wire_timing(runs: Mapping[str, Mapping], *, period_s: float,
+                     title: str = "") -> plt.Figure:
+    """The wire's timing (docs/hardware.md, "On the wire"), one colour per run (``runs``:
+    label -> its arrays). Top: the controller's step time per status (us) against the robot's
+    time, the period dashed. Bottom: each command's slack on the robot's clock, its sample's
+    application minus its arrival (ms): below zero the command came late and the robot held
+    an older one. Arrays: ``t_step`` (s) and ``step_s``; ``t_slack`` (s) and ``slack_s``."""
+    fig, (top, bottom) = plt.subplots(2, 1, figsize=(7.5, 5.5), sharex=True)
+    for k, (label, run) in enumerate(runs.items()):
+        colour = f"C{k}"
+        top.plot(run["t_step"], 1e6 * np.asarray(run["step_s"]), ".", markersize=1.5,
+                 color=colour, label=label)
+        slack = 1e3 * np.asarray(run["slack_s"])
+        bottom.plot(run["t_slack"], slack, ".", markersize=1.5, color=colour)
+        late = slack < 0
+        bottom.plot(np.asarray(run["t_slack"])[late], slack[late], "x", markersize=4,
+                    color=colour)
+    top.axhline(1e6 * period_s, color="k", linewidth=0.8, linestyle="--")
+    top.annotate("period", (0.0, 1e6 * period_s), xytext=(2, 2), textcoords="offset points",
+                 fontsize=8)
+    top.set_yscale("log")
+    top.set_ylabel("controller step [us]")
+    top.legend(fontsize=7, markerscale=6, loc="upper right", ncol=2)
+    bottom.axhline(0.0, color="k", linewidth=0.8)
+    bottom.set_ylabel("command slack [ms]\n(< 0: late, x)")
+    bottom.set_xlabel("robot time [s]")
+    fig.suptitle(title or "the controller on the wire: step time and lateness")
+    fig.tight_layout()
+    return fig
