@@ -2,7 +2,8 @@
 
 The graph is read from the source (``scripts/import_graph.py``, the analysis that
 ``tests/test_layers.py`` checks). Each layer is a box holding its modules
-(``mechanisms.fivebar``, ``studies.sweep`` and ``wire`` in boxes of their own), stacked bottom to top:
+(``mechanisms.fivebar``, ``studies.sweep`` and ``wire`` in boxes of their own), stacked
+bottom to top:
 mechanisms, systems, the pipeline, viz, studies, cli, and the facade
 (``drake_rbfn/__init__.py``). Thin arrows are the imports inside a layer (importer ->
 imported); one thick arrow between two boxes stands for every import from one layer into the

@@ -47,9 +47,10 @@ from .realtime import WireError, no_collector_pauses
 from .robot import LINES_PER_KIND, require_sampled
 
 WARM_UP_STEPS = 20
-"""Steps of a scratch context at the start (status 0), before any deadline: CPython
-specialises a function's bytecode after it has run a few times, and a fresh process's first
-steps took 700-1000 us instead of ~150 (circle_ctc), missing the first deadlines."""
+"""Steps the controller takes with status 0's reading before it steps status 0, its Context
+then put back to the start: a fresh process's first steps took 700-1000 us instead of ~150
+(circle_ctc: a new Context's caches, code run for the first time), missing the first
+deadlines."""
 
 BLOCKED_S = 20e-6
 """s: a wait for a status that lasted longer than this had none waiting (it arrived then)."""
@@ -82,9 +83,9 @@ class WireController:
         realtime_rate: the robot's (its periods last ``T / rate`` of wall time).
         say: where the one-line reports go.
         clock: the wall clock (s), ``time.perf_counter``.
-        warm_up_steps: steps of a scratch ControllerStepper (its own Context) with status
-            0's reading, before status 0 is stepped (:data:`WARM_UP_STEPS`); the controller's
-            own Context is untouched by them, and its commands are the same with or without.
+        warm_up_steps: steps with status 0's reading before status 0 is stepped
+            (:data:`WARM_UP_STEPS`), the Context's time, state and parameters then put back
+            (``SetTimeStateAndParametersFrom``): the commands are the same with or without.
     """
 
     def __init__(self, scenario: Scenario, lc, *, log=None, realtime_rate: float = 1.0,
@@ -151,10 +152,11 @@ class WireController:
             self._report("dropped", f"statuses {last + 1}..{k - 1} did not arrive ({k - last - 1} "
                          "dropped); the robot holds the last command meanwhile")
         if self.stepper is None:
-            scratch = ControllerStepper(self.handles, q)
+            self.stepper = stepper = ControllerStepper(self.handles, q)
+            start = stepper.context.Clone()
             for j in range(self.warm_up_steps):
-                scratch.step(j * T, q, v)
-            self.stepper = ControllerStepper(self.handles, q)
+                stepper.step(j * T, q, v)
+            stepper.context.SetTimeStateAndParametersFrom(start)
         begin = self._clock()
         torque = self.stepper.step(k * T, q, v)
         stepped = self._clock()

@@ -62,6 +62,11 @@ from .realtime import WireError, no_collector_pauses, wait_until
 DEFAULT_WATCHDOG_PERIODS = 10
 """Samples without a fresh command after which the robot applies zero torque."""
 
+WARM_UP_SAMPLES = 20
+"""Samples the robot runs before the handshake, its Context then put back to the start: a
+fresh process's first samples took up to 7 ms (the plant's first steps in a new Context,
+code run for the first time), which the controller cannot answer in time."""
+
 STARTUP_REPEAT_S = 0.2
 """s, how often the robot repeats status 0 while it waits for the controller."""
 
@@ -197,6 +202,7 @@ class Robot:
                           else None)
         self._applied = diagram.GetOutputPort("applied_torque")
         self._state = diagram.GetOutputPort("state")
+        self._warm_up(WARM_UP_SAMPLES)
         self.k = 0  # the next sample to apply
         self.newest: _Command | None = None
         self.counts = RobotCounts()
@@ -210,6 +216,23 @@ class Robot:
         self.newest_status = -1  # the newest status published
         self._fresh_s = -np.inf  # wall time the last fresh command arrived
         lc.subscribe(COMMAND_CHANNEL, self._on_command)
+
+    def _warm_up(self, samples: int) -> None:
+        """What :meth:`sample` computes, ``samples`` times with zero torque and nothing
+        published; then the Context's time, state and parameters are put back to the start
+        (``SetTimeStateAndParametersFrom``) and the Simulator initialised again, so the run
+        is the same bit for bit, with its caches and code warm."""
+        context, zero = self.context, np.zeros(self.num_joints)
+        start = context.Clone()
+        for j in range(samples):
+            self._torque.GetMutableData().get_mutable_value().SetFromVector(zero)
+            velocity = self._velocity.Eval(context) if self._velocity is not None else None
+            encode_status(j, context.get_time(), self._position.Eval(context), velocity,
+                          self._applied.Eval(context))
+            self._state.Eval(context).copy()
+            self.simulator.AdvanceTo((j + 1) * self.period_s)
+        context.SetTimeStateAndParametersFrom(start)
+        self.simulator.Initialize()
 
     # ----------------------------------------------------------------------- messages
     def _report(self, kind: str, line: str) -> None:
