@@ -29,7 +29,9 @@ DURATION_S = 0.1  # s: 100 samples
 
 
 def scenario(name: str):
-    s = load_scenario(name)
+    """``name`` at 1 kHz for DURATION_S; ``NAME+PROFILE`` applies a profile."""
+    name, _, profile = name.partition("+")
+    s = load_scenario(name, profile=profile or None)
     s.controller.sample_period_s = T
     s.duration_s, s.metric_window_start_s = DURATION_S, DURATION_S / 2
     return s
@@ -96,11 +98,14 @@ def in_process():
 
 
 # ------------------------------------------------------------------ the loop on the wire
-@pytest.mark.parametrize("name", ["circle_full", "circle_slotine_li"])
+@pytest.mark.parametrize("name", ["circle_full", "circle_slotine_li",
+                                  "circle_ctc+hardware"])
 def test_the_wire_is_the_in_process_loop_with_one_sample_of_delay(name, in_process):
     """Each command answers its own status, the controller steps once a status at the
     status's sample time, the robot applies it at that sample: the robot's ground truth and
-    torques are the in-process loop's with ``sensors.delay_samples + 1``, bit for bit."""
+    torques are the in-process loop's with ``sensors.delay_samples + 1``, bit for bit (also
+    under the hardware profile: encoders, differenced velocity, its own sample of delay, the
+    SAP plant at a quarter period, current loops)."""
     robot, controller, lines, _, _ = lockstep(scenario(name))
     reference = in_process(name)
     series = robot.result()["series"]
