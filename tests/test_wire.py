@@ -272,3 +272,37 @@ def test_the_log_replays_bit_for_bit_and_a_changed_command_is_named(tmp_path):
                        r"difference at line \d+: .*15\.0.* in the log"):
         replay(path, other)
 
+
+
+def test_a_failing_step_or_plant_stops_its_process_in_one_line():
+    """A controller step that raises (e.g. the robot fallen out of the workspace) and a
+    plant step that fails (e.g. driven into a singularity after the watchdog) each stop
+    their process with one line naming the sample, not a traceback."""
+    from drake_rbfn.wire.realtime import WireError
+
+    s = scenario("circle_ctc")
+    lc = lcm.LCM("memq://")
+    robot = Robot(s, Tap(lc), clock=None, say=lambda line: None)
+    controller = WireController(s, Tap(lc), say=lambda line: None, clock=lambda: 0.0)
+    robot.start()
+    pump(lc)
+
+    def fails(*args):
+        raise ValueError("active angles q_a = (0.4, 1.1) rad is not in the working mode")
+
+    controller.stepper.step = fails
+    with pytest.raises(WireError, match=r"^control: step 1 \(t = 0.001 s\) failed: active angles "
+                       r"q_a = \(0.4, 1.1\) rad is not in the working mode; stopped \(the robot's "
+                       r"watchdog takes over\)$"):
+        robot.sample()
+        pump(lc)
+
+    class Broken:
+        def AdvanceTo(self, t):
+            raise RuntimeError("The initial guess for line search is NaN.\n(more)")
+
+    robot.simulator = Broken()
+    with pytest.raises(WireError, match=r"^robot: the plant failed between t = 0.001 and 0.002 s "
+                       r"\(with the controller's commands\): The initial guess for line search "
+                       r"is NaN. \(more\)$"):
+        robot.sample()

@@ -76,8 +76,8 @@ def test_the_controller_killed_the_robot_applies_zero_torque_within_the_watchdog
         private_network, tmp_path):
     """Both processes in one namespace; the controller is killed (SIGKILL) when the robot
     reports t = 1 s: the robot says so in one line and applies zero torque from the first
-    sample at least 10 periods (the watchdog's time) after the last fresh command came, and
-    within one period more (plus that sample's own lateness on the robot's schedule)."""
+    sample at least 10 periods (the watchdog's time) after the last command came, and within
+    one period more (plus that sample's own lateness on the robot's schedule)."""
     control_out, pid_file = tmp_path / "control.out", tmp_path / "control.pid"
 
     common = ["circle_ctc", "--sample-period", "0.001", "--lcm", URL, "--out", str(tmp_path),
@@ -104,9 +104,8 @@ def test_the_controller_killed_the_robot_applies_zero_torque_within_the_watchdog
     series = np.load(tmp_path / "circle_ctc_robot_timeseries.npz")
     k = round(report["watchdog_time_s"] / 1e-3)  # the sample that applied zero torque first
     assert 1.0 < report["watchdog_time_s"] < 1.5
-    arrived, applied = series["arrived_s"][:k], series["applied_s"][:k]
-    fresh = arrived[arrived <= applied]  # the commands that came before their samples
-    quiet = series["applied_s"][k] - fresh.max()
+    arrived = series["arrived_s"][:k]
+    quiet = series["applied_s"][k] - np.nanmax(arrived)  # since the last command came
     behind = series["applied_s"][k] - (series["applied_s"][0] + k * 1e-3)  # on its schedule
     assert 10e-3 <= quiet <= 10e-3 + 1e-3 + max(behind, 0.0) + 0.2e-3, (quiet, behind)
     np.testing.assert_array_equal(series["tau"][k:], 0.0)

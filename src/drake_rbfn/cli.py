@@ -391,7 +391,9 @@ def _cmd_robot(args) -> int:
         run_robot(robot, lc, startup_timeout_s=args.startup_timeout)
     except WireError as error:
         print(error, file=sys.stderr, flush=True)
-        return 1
+        if not robot.log.t:
+            return 1
+        status = 1  # the plant failed: what ran up to there is written
     except KeyboardInterrupt:
         print(f"robot: interrupted at t = {robot.k * robot.period_s:.6g} s", flush=True)
         status = 130
@@ -418,7 +420,7 @@ def _cmd_control(args) -> int:
         args.log.parent.mkdir(parents=True, exist_ok=True)
         log = lcm.EventLog(str(args.log), "w", overwrite=True)
     _terminate_as_interrupt()
-    status, stop = 0, ""
+    status, stop, controller = 0, "", None
     try:
         controller = WireController(scenario, lc, log=log, realtime_rate=args.realtime,
                                     say=lambda line: print(line, flush=True))
@@ -430,13 +432,16 @@ def _cmd_control(args) -> int:
                               stop_after_s=args.stop_after)
     except WireError as error:
         print(error, file=sys.stderr, flush=True)
-        return 1
+        if controller is None or controller.last is None:
+            return 1
+        stop, status = str(error), 1  # a step failed: what ran up to there is written
     except KeyboardInterrupt:
         stop, status = "control: interrupted", 130
     finally:
         if log is not None:
             log.close()
-    print(stop, flush=True)
+    if status != 1:  # a failed step's line is said already
+        print(stop, flush=True)
     paths = write_controller_outputs(controller, args.out, stop=stop)
     print(f"wrote {', '.join(map(str, paths))}")
     print(controller.summary_line(), flush=True)
@@ -472,7 +477,8 @@ def _cmd_wire(args) -> int:
           f"median {r.get('wire_delay_median_s', float('nan')) * 1e6:.0f} us; RMS error "
           f"{100 * report['comparison']['relative_difference']:+.3g} % against in process; "
           + ("replay bit for bit" if report["replay"]["identical"] else "replay differs"))
-    return 0 if report["replay"]["identical"] else 1
+    failed = any(report["exit_status"].values())
+    return 0 if report["replay"]["identical"] and not failed else 1
 
 
 def _add_scenario_arguments(parser) -> None:

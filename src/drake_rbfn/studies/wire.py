@@ -131,10 +131,12 @@ def run_wire(scenario: Scenario, out_dir, *, lcm_url: str | None = None,
         control.terminate()
     control_status = control.wait()
     control_thread.join()
-    if robot_status != 0 or control_status not in (0, 130):
-        raise WireError(f"wire: the robot exited with {robot_status}, the controller with "
-                        f"{control_status} (their lines above, and in {out}/robot.out, "
-                        f"{out}/control.out)")
+    exits = f"the robot exited with {robot_status}, the controller with {control_status}"
+    if not (out / f"{name}_robot.json").exists() or not (out / f"{name}_control.json").exists():
+        raise WireError(f"wire: {exits} before writing their outputs (their lines above, and "
+                        f"in {out}/robot.out, {out}/control.out)")
+    if robot_status != 0 or control_status != 0:
+        say(f"wire: {exits}; comparing what they ran")
 
     robot_report = json.loads((out / f"{name}_robot.json").read_text())
     control_report = json.loads((out / f"{name}_control.json").read_text())
@@ -182,6 +184,7 @@ def run_wire(scenario: Scenario, out_dir, *, lcm_url: str | None = None,
         "comparison": comparison,
         "replay": {"identical": replayed.identical, "line": replayed.line(),
                    "commands": replayed.replayed_commands},
+        "exit_status": {"robot": robot_status, "control": control_status},
         "files": [str(p) for p in (scenario_file, log, *figure)],
     }
     (out / "wire.json").write_text(json.dumps(report, indent=2) + "\n")

@@ -158,7 +158,12 @@ class WireController:
                 stepper.step(j * T, q, v)
             stepper.context.SetTimeStateAndParametersFrom(start)
         begin = self._clock()
-        torque = self.stepper.step(k * T, q, v)
+        try:
+            torque = self.stepper.step(k * T, q, v)
+        except (RuntimeError, ValueError) as error:  # e.g. the robot fallen out of its workspace
+            cause = " ".join(str(error).split())
+            raise WireError(f"control: step {k} (t = {k * T:.6g} s) failed: {cause[:300]}; "
+                            "stopped (the robot's watchdog takes over)") from None
         stepped = self._clock()
         command = encode_command(k, k * T, torque)
         self._lc.publish(COMMAND_CHANNEL, command)

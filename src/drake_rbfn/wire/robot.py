@@ -9,21 +9,23 @@ its status published once a sample, the newest command applied, a watchdog.
         state, applied_torque --> the ground truth, logged here
 
 Sample ``k`` (time ``t_k = k T``, at the wall time ``start + t_k / rate``): apply the newest
-command (the one answering status ``k`` when it has arrived: *fresh*; else the newest older
-one, held: a *stale* sample), publish status ``k + 1`` (the reading of ``t_k``), then step the
+command (the one answering status ``k`` when it has arrived; else the newest older one, held:
+a *stale* sample), publish status ``k + 1`` (the reading of ``t_k``), then step the
 station's Simulator to ``t_(k+1)`` and wait for that sample's wall time while handling the
 commands as they arrive (each one timestamped: the wire's delay is its arrival minus its
 status's publication, both on this process's clock). Before the clock starts the robot
 publishes status 0 (the start reading) every 0.2 s until its command arrives: the
 controller process may start later.
 
-The watchdog: a command is *fresh* when it arrives before its sample is applied. At a sample
-when no fresh command has arrived for ``watchdog_periods`` periods of wall time, the robot
-applies zero torque from then on and says so in one line; like the drivers of Drake's arms it
-does not resume by itself. The wall clock, not the count of samples: a robot that falls behind
-its own schedule (a process preempted for some milliseconds) runs the missed samples back to
-back to catch up, faster than any controller can answer, and must not call that a dead
-controller.
+The watchdog: a command is *fresh* when it is newer than every command before it. At a
+sample when no fresh command has arrived for ``watchdog_periods`` periods of wall time, the
+robot applies zero torque from then on and says so in one line; like the drivers of Drake's
+arms it does not resume by itself. A controller that answers, but late (its commands arriving
+after their samples), is not a dead one: its commands are applied one sample late, and every
+such sample is a stale one, counted and said. And the wall clock, not the count of samples: a
+robot that falls behind its own schedule (a process preempted for some milliseconds) runs the
+missed samples back to back to catch up, faster than any controller can answer, and must not
+call that a dead controller either.
 
 The robot paces itself: :meth:`Simulator.set_target_realtime_rate` would sleep inside
 ``AdvanceTo`` without handling messages, and pydrake's ``DrakeLcm.HandleSubscriptions``
@@ -213,6 +215,7 @@ class Robot:
         self.applied_s = np.full(n, np.nan)  # wall time sample k was applied
         self.arrived_s = np.full(n, np.nan)  # wall time the command for sample k arrived
         self.tripped = False
+        self.failed = False  # the plant's step failed (the run stopped there)
         self.newest_status = -1  # the newest status published
         self._fresh_s = -np.inf  # wall time the last fresh command arrived
         lc.subscribe(COMMAND_CHANNEL, self._on_command)
@@ -271,10 +274,9 @@ class Robot:
             return
         self.newest = _Command(sequence, torque, arrived)
         self.arrived_s[sequence] = arrived
+        self._fresh_s = arrived
         if sequence < self.k:  # its sample has been applied already
             self.counts.late_commands += 1
-        else:
-            self._fresh_s = arrived
 
     # ------------------------------------------------------------------------ samples
     def start(self) -> None:
@@ -328,7 +330,16 @@ class Robot:
         log.command.append(-1 if self.tripped else self.newest.sequence)
         self.counts.samples += 1
         self.k = k + 1
-        self.simulator.AdvanceTo((k + 1) * self.period_s)
+        try:
+            self.simulator.AdvanceTo((k + 1) * self.period_s)
+        except (RuntimeError, ValueError) as error:  # e.g. the plant driven to a singularity
+            self.failed = True
+            after = ("after the watchdog's zero torque from t = "
+                     f"{self.counts.watchdog_time_s:.6g} s" if self.tripped
+                     else "with the controller's commands")
+            cause = " ".join(str(error).split())
+            raise WireError(f"robot: the plant failed between t = {k * self.period_s:.6g} and "
+                            f"{(k + 1) * self.period_s:.6g} s ({after}): {cause[:300]}") from None
 
     def finish(self) -> None:
         """Log the last sample, ``t_N``: its state and the command for it if it came (as
@@ -387,6 +398,7 @@ class Robot:
         s, log = self.scenario, self.log
         model = self.alone.true_model
         t = np.asarray(log.t)
+        window_start = min(s.metric_window_start_s, float(t[-1]))  # a run stopped early
         x = np.asarray(log.x)
         n = model.num_positions
         q, v = x[:, :n], x[:, n:]
@@ -398,7 +410,7 @@ class Robot:
         tau, tau_applied = np.asarray(log.tau), np.asarray(log.tau_applied)
         metrics = {
             **tracking_metrics(t, p, p_d, q[:, plant.active_q_index], q_d, tau,
-                               window_start_s=s.metric_window_start_s,
+                               window_start_s=window_start,
                                coordinates=model.task_coordinates),
             **torque_metrics(tau, tau_applied, plant.torque_limits),
             "max_loop_closure_error_m": float(max(model.loop_closure_error(qk) for qk in q)),
