@@ -161,9 +161,9 @@ def test_the_controller_gone_the_robot_applies_zero_torque_after_the_watchdog_ti
     series = robot.result()["series"]
     assert robot.counts.watchdog_time_s == 40 * T
     watchdog = [line for line in lines if "watchdog" in line]
-    assert watchdog == ["robot: watchdog at t = 0.04 s: no fresh command for 10 ms (its limit: 10 "
-                        "periods, 10 ms; the newest answered status 30): applying zero torque "
-                        "from now on"]
+    assert watchdog == ["robot: watchdog at t = 0.04 s: no fresh command for 10 ms and 10 samples "
+                        "(its limit: 10 periods, 10 ms; the newest answered status 30): applying "
+                        "zero torque from now on"]
     tau = series["tau"]
     np.testing.assert_array_equal(tau[31:40], np.repeat(tau[30:31], 9, axis=0))  # held
     assert np.all(tau[30] != 0)
@@ -171,6 +171,43 @@ def test_the_controller_gone_the_robot_applies_zero_torque_after_the_watchdog_ti
     np.testing.assert_array_equal(series["tau_applied"][40:], 0.0)
     assert robot.counts.stale == 9
     assert robot.summary()["missing_commands"] == robot.num_samples - 31  # 31..N-1
+
+
+def test_a_pause_of_the_whole_machine_is_not_a_dead_controller():
+    """Both processes stopped for 15 ms at once (seen on a loaded VM): the robot's wall clock
+    jumps at sample 50 and statuses 50..51 reach the controller only at sample 52. The robot
+    finds 16 ms gone since the last command but only one or two samples applied: it holds
+    the last command, counts the stale samples and goes on (no watchdog)."""
+    lc = lcm.LCM("memq://")
+    lines = []
+    s = scenario("circle_full")
+    holder = {}
+    robot = Robot(s, Tap(lc), say=lines.append,
+                  clock=lambda: holder["robot"].k * T + (0.015 if holder["robot"].k >= 50 else 0))
+    holder["robot"] = robot
+    held = []
+
+    class Paused(Tap):
+        def subscribe(self, channel, handler):
+            def deliver(c, d):
+                if status_sequence(c, d) in (50, 51):
+                    held.append((c, d))
+                    return
+                for message in held:  # the controller resumes: the waiting ones first
+                    handler(*message)
+                held.clear()
+                handler(c, d)
+            self.lc.subscribe(channel, deliver)
+
+    WireController(s, Paused(lc), say=lines.append, clock=lambda: 0.0)
+    robot.start()
+    pump(lc)
+    while not robot.done:
+        robot.sample()
+        pump(lc)
+    assert robot.counts.watchdog_time_s is None, lines
+    assert robot.counts.stale == 2  # samples 50 and 51 held command 49
+    assert lines[0].startswith("robot: sample 50 (t = 0.05 s): its command has not arrived")
 
 
 def test_the_robot_gone_the_controller_stops_in_one_line_with_its_log_intact(tmp_path):

@@ -18,14 +18,16 @@ publishes status 0 (the start reading) every 0.2 s until its command arrives: th
 controller process may start later.
 
 The watchdog: a command is *fresh* when it is newer than every command before it. At a
-sample when no fresh command has arrived for ``watchdog_periods`` periods of wall time, the
+sample when no fresh command has arrived for ``watchdog_periods`` periods, on both clocks
+(that much wall time, and that many samples applied since the newest command's own), the
 robot applies zero torque from then on and says so in one line; like the drivers of Drake's
 arms it does not resume by itself. A controller that answers, but late (its commands arriving
 after their samples), is not a dead one: its commands are applied one sample late, and every
-such sample is a stale one, counted and said. And the wall clock, not the count of samples: a
-robot that falls behind its own schedule (a process preempted for some milliseconds) runs the
-missed samples back to back to catch up, faster than any controller can answer, and must not
-call that a dead controller either.
+such sample is a stale one, counted and said. Both clocks, because each alone mistakes the
+robot's own hiccups for a dead controller: after a pause of its own process (or of the whole
+machine: both processes were seen stopped for 14-17 ms at once on a loaded 2-core VM) the
+robot finds much wall time gone without commands, and then runs the missed samples back to
+back to catch up, faster than any controller can answer.
 
 The robot paces itself: :meth:`Simulator.set_target_realtime_rate` would sleep inside
 ``AdvanceTo`` without handling messages, and pydrake's ``DrakeLcm.HandleSubscriptions``
@@ -295,13 +297,14 @@ class Robot:
         newest, W = self.newest, self.watchdog_periods
         limit = W * self.period_s / self.realtime_rate
         quiet = self._clock() - self._fresh_s
-        if not self.tripped and quiet >= limit * (1.0 - 1e-9):
+        samples = k - newest.sequence  # samples applied since the newest command's own
+        if not self.tripped and quiet >= limit * (1.0 - 1e-9) and samples >= W:
             self.tripped = True
             self.counts.watchdog_time_s = k * self.period_s
             self._say(f"robot: watchdog at t = {k * self.period_s:.6g} s: no fresh command for "
-                      f"{quiet * 1e3:.3g} ms (its limit: {W} periods, {limit * 1e3:.3g} ms; the "
-                      f"newest answered status {newest.sequence}): applying zero torque from now "
-                      "on")
+                      f"{quiet * 1e3:.3g} ms and {samples} samples (its limit: {W} periods, "
+                      f"{limit * 1e3:.3g} ms; the newest answered status {newest.sequence}): "
+                      "applying zero torque from now on")
         if self.tripped:
             return np.zeros(self.num_joints)
         if newest.sequence == k:
