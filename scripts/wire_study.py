@@ -2,7 +2,7 @@
 docs/hardware.md, "On the wire".
 
     python scripts/wire_study.py --out out/wire_study [--duration 10] [--rt-priority 50]
-        [--cases circle_ctc,circle_full,...] [--figure docs/figures/wire_timing.png]
+        [--cases circle_ctc,circle_full,...] [--figure docs/figures/wire_timing.png] [--reuse]
 
 Runs ``drake-rbfn wire CASE --sample-period 0.001`` for each case, one after the other (each
 in its own private network namespace, which needs root), then writes ``OUT/wire_study.md``
@@ -53,16 +53,27 @@ def timing(case: str, out: Path) -> dict:
             "slack_s": (series["applied_s"] - series["arrived_s"])[1:n - 1]}
 
 
-def row(case: str, report: dict, steps) -> str:
+def near_tabulation(samples) -> np.ndarray:
+    """Whether each sample is within 10 of one whose step tabulates the next batch of the
+    desired motion (every 2000 grid times with the five-bar's closed form: 2.3-2.8 ms)."""
+    return (np.asarray(samples) % 2000) < 10
+
+
+def row(case: str, report: dict, steps, out: Path) -> str:
     c, r, cmp = report["controller"], report["robot"], report["comparison"]
     us = 1e6
     sequence = steps["sequence"]
     late = sequence[steps["lateness_s"] > 0]
-    at_tabulation = int(np.sum((late % 2000) < 10))  # the desired motion's batches (2000 times)
+    at_tabulation = int(np.sum(near_tabulation(late)))
+    series = np.load(out / case / f"{case}_robot_timeseries.npz")
+    n = len(series["command"]) - 1
+    stale = np.flatnonzero(series["command"][:n] != np.arange(n))
+    stale_at_tabulation = int(np.sum(near_tabulation(stale)))
     return (f"| {case} | {c['step_median_s'] * us:.0f} / {c['step_p99_s'] * us:.0f} / "
             f"{c['step_max_s'] * us:.0f} | {c['late_steps']} ({100 * c['late_fraction']:.2f} %)"
             f" | {at_tabulation} | {c['lateness_max_s'] * us:.0f} | {r['stale_samples']} "
-            f"({100 * r['stale_fraction']:.2f} %) | {r['wire_delay_median_s'] * us:.0f} / "
+            f"({100 * r['stale_fraction']:.2f} %) | {stale_at_tabulation} | "
+            f"{r['wire_delay_median_s'] * us:.0f} / "
             f"{r['wire_delay_p99_s'] * us:.0f} / {r['wire_delay_max_s'] * us:.0f} | "
             f"{cmp['ee_rms_error_norm_m']['wire'] * 1e3:.4f} | "
             f"{cmp['ee_rms_error_norm_m']['in_process'] * 1e3:.4f} | "
@@ -71,9 +82,9 @@ def row(case: str, report: dict, steps) -> str:
 
 
 HEADER = ("| case | step median / p99 / max [us] | late steps | of them at a tabulation | "
-          "lateness max [us] | stale samples | wire delay median / p99 / max [us] | "
-          "RMS e wire [mm] | RMS e in process [mm] | difference | replay bit for bit |\n"
-          "|---|---|---|---|---|---|---|---|---|---|---|")
+          "lateness max [us] | stale samples | of them at a tabulation | wire delay median / "
+          "p99 / max [us] | RMS e wire [mm] | RMS e in process [mm] | difference | replay bit "
+          "for bit |\n|---|---|---|---|---|---|---|---|---|---|---|---|")
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -82,16 +93,19 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--duration", type=float, default=10.0)
     parser.add_argument("--rt-priority", type=int, default=50)
     parser.add_argument("--cases", default=",".join(CASES))
+    parser.add_argument("--reuse", action="store_true",
+                        help="take the runs already in OUT (their wire.json) instead of running")
     parser.add_argument("--figure", type=Path, default=None,
                         help="the figure's stem or PNG (default OUT/wire_timing.png)")
     args = parser.parse_args(argv)
     args.out.mkdir(parents=True, exist_ok=True)
     cases = [c for c in args.cases.split(",") if c]
     load_before = os.getloadavg()
-    reports = {case: run_case(case, args.out, args.duration, args.rt_priority) for case in cases}
+    reports = {case: json.loads((args.out / case / "wire.json").read_text()) if args.reuse
+               else run_case(case, args.out, args.duration, args.rt_priority) for case in cases}
     load_after = os.getloadavg()
     steps = {case: np.load(args.out / case / f"{case}_control_steps.npz") for case in cases}
-    table = "\n".join([HEADER, *(row(c, reports[c], steps[c]) for c in cases)])
+    table = "\n".join([HEADER, *(row(c, reports[c], steps[c], args.out) for c in cases)])
     note = (f"{args.duration:g} s each at 1 kHz, --rt-priority {args.rt_priority}; load average "
             f"{load_before[0]:.2f} before, {load_after[0]:.2f} after")
     (args.out / "wire_study.md").write_text(f"{note}\n\n{table}\n")

@@ -27,6 +27,7 @@ from .messages import (
     decode_command,
     describe,
 )
+from .realtime import WireError
 
 
 class _Capture:
@@ -109,7 +110,11 @@ def replay(path: str | Path, scenario: Scenario) -> ReplayResult:
     for event in events:
         if event.channel == STATUS_CHANNEL:
             statuses += 1
-            on_status(STATUS_CHANNEL, event.data)
+            try:
+                on_status(STATUS_CHANNEL, event.data)
+            except WireError as error:  # the logged run stopped there too (a failed step)
+                lines.append(str(error))
+                break
     replayed = wire.published
     first = None
     for n, (ours, theirs) in enumerate(zip(replayed, commands, strict=False)):
