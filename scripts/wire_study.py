@@ -22,7 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
-from drake_rbfn.viz.plots import plot_wire_timing, save_figure
+from drake_rbfn.viz.plots import plot_wire_timing
 
 CASES = ("circle_ctc", "circle_weights", "circle_full", "circle_rbfn_tuned",
          "circle_rbfn_tuned_full", "circle_slotine_li")
@@ -108,14 +108,17 @@ def main(argv: list[str] | None = None) -> int:
     table = "\n".join([HEADER, *(row(c, reports[c], steps[c], args.out) for c in cases)])
     note = (f"{args.duration:g} s each at 1 kHz, --rt-priority {args.rt_priority}; load average "
             f"{load_before[0]:.2f} before, {load_after[0]:.2f} after")
+    if args.reuse and (args.out / "wire_study.json").exists():  # the runs' own sitting
+        note = json.loads((args.out / "wire_study.json").read_text())["note"]
     (args.out / "wire_study.md").write_text(f"{note}\n\n{table}\n")
     (args.out / "wire_study.json").write_text(json.dumps(
         {"note": note, "reports": reports}, indent=2) + "\n")
-    figure = args.figure or args.out / "wire_timing.png"
-    paths = save_figure(plot_wire_timing({c: timing(c, args.out) for c in cases},
-                                         period_s=PERIOD_S,
-                                         title="the five-bar's circle on the wire, 1 kHz"),
-                        figure.with_suffix(""))
+    figure = (args.figure or args.out / "wire_timing.png").with_suffix(".png")
+    fig = plot_wire_timing({c: timing(c, args.out) for c in cases}, period_s=PERIOD_S,
+                           title="the five-bar's circle on the wire, 1 kHz")
+    figure.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(figure, dpi=150)  # PNG only: the docs' figures are PNG
+    paths = [figure]
     print(note)
     print(table)
     print("wrote", args.out / "wire_study.md", *paths)

@@ -266,13 +266,14 @@ def plot_wire_timing(runs: Mapping[str, Mapping], *, period_s: float,
     fig, (top, bottom) = plt.subplots(2, 1, figsize=(7.5, 5.5), sharex=True)
     for k, (label, run) in enumerate(runs.items()):
         colour = f"C{k}"
+        # one point a sample: rasterised, so that the SVG stays small
         top.plot(run["t_step"], 1e6 * np.asarray(run["step_s"]), ".", markersize=1.5,
-                 color=colour, label=label)
+                 color=colour, label=label, rasterized=True)
         slack = 1e3 * np.asarray(run["slack_s"])
-        bottom.plot(run["t_slack"], slack, ".", markersize=1.5, color=colour)
+        bottom.plot(run["t_slack"], slack, ".", markersize=1.5, color=colour, rasterized=True)
         late = slack < 0
         bottom.plot(np.asarray(run["t_slack"])[late], slack[late], "x", markersize=4,
-                    color=colour)
+                    color=colour, rasterized=True)
     top.axhline(1e6 * period_s, color="k", linewidth=0.8, linestyle="--")
     top.annotate("period", (0.0, 1e6 * period_s), xytext=(2, 2), textcoords="offset points",
                  fontsize=8)
