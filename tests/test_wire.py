@@ -343,3 +343,24 @@ def test_a_failing_step_or_plant_stops_its_process_in_one_line():
                        r"\(with the controller's commands\): The initial guess for line search "
                        r"is NaN. \(more\)$"):
         robot.sample()
+
+
+def test_without_a_private_network_wire_asks_for_a_url_in_one_line(monkeypatch, capsys):
+    """Where unshare(CLONE_NEWNET) is refused (not root), ``drake-rbfn wire`` sends nothing
+    and asks, in one line, for an explicit --lcm URL."""
+    import errno
+
+    from drake_rbfn.studies import wire
+
+    class Refusing:
+        def unshare(self, flags):
+            wire.ctypes.set_errno(errno.EPERM)
+            return -1
+
+    monkeypatch.setattr(wire.ctypes, "CDLL", lambda *args, **kwargs: Refusing())
+    assert cli.main(["wire", "circle_ctc", "--sample-period", "0.001", "--duration", "0.1"]) == 2
+    err = capsys.readouterr().err
+    assert err == ("drake-rbfn: error: wire: cannot make a private network namespace (unshare: "
+                   "Operation not permitted; it needs root): give --lcm URL for a network where "
+                   "the robot and the controller may talk (e.g. --lcm "
+                   "'udpm://239.255.76.67:7667?ttl=0' on a host whose multicast stays local)\n")

@@ -105,8 +105,6 @@ def run_wire(scenario: Scenario, out_dir, *, lcm_url: str | None = None,
     ``WireError`` in one line when a process fails."""
     s = scenario
     require_sampled(s)
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
     name = s.name or "scenario"
     if lcm_url is None:
         private_network()
@@ -114,6 +112,8 @@ def run_wire(scenario: Scenario, out_dir, *, lcm_url: str | None = None,
         where = "a private network namespace"
     else:
         where = "the network given"
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
     scenario_file = out / f"{name}.yaml"
     scenario_file.write_text(scenario_to_yaml(s))
     log = out / "control.lcmlog"
