@@ -391,13 +391,13 @@ def _cmd_robot(args) -> int:
         run_robot(robot, lc, startup_timeout_s=args.startup_timeout)
     except WireError as error:
         print(error, file=sys.stderr, flush=True)
-        if not robot.log.t:
+        if not robot.log.rows:
             return 1
         status = 1  # the plant failed: what ran up to there is written
     except KeyboardInterrupt:
         print(f"robot: interrupted at t = {robot.k * robot.period_s:.6g} s", flush=True)
         status = 130
-        if not robot.log.t:
+        if not robot.log.rows:
             return status
         robot.finish()
     paths = write_robot_outputs(robot, args.out)

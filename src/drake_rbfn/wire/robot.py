@@ -39,7 +39,7 @@ waits in whole milliseconds (an empty wait of 1 ms lasts 1.08 ms), so the wait i
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 from pydrake.common import RandomGenerator
@@ -144,15 +144,29 @@ class RobotCounts:
     robot_overruns: int = 0  # samples the robot itself started a period or more late
 
 
-@dataclass
 class RobotLog:
-    """The ground truth, one row a sample (times t_k)."""
+    """The ground truth, one row a sample (times t_k), in arrays sized for the whole run."""
 
-    t: list = field(default_factory=list)  # s
-    x: list = field(default_factory=list)  # the plant state [q_O; v_O]
-    tau: list = field(default_factory=list)  # N m, the command applied over [t_k, t_k+1)
-    tau_applied: list = field(default_factory=list)  # N m, what reached the joints
-    command: list = field(default_factory=list)  # the status the applied command answered
+    def __init__(self, rows: int, state_size: int, num_joints: int):
+        self.rows = 0  # filled so far
+        self._t = np.empty(rows)  # s
+        self._x = np.empty((rows, state_size))  # the plant state [q_O; v_O]
+        self._tau = np.empty((rows, num_joints))  # N m, the command applied over [t_k, t_k+1)
+        self._tau_applied = np.empty((rows, num_joints))  # N m, what reached the joints
+        self._command = np.empty(rows, dtype=np.int64)  # the status it answered (-1: zero)
+
+    def add(self, t, x, tau, tau_applied, command) -> None:
+        k = self.rows
+        self._t[k], self._x[k], self._tau[k] = t, x, tau
+        self._tau_applied[k], self._command[k] = tau_applied, command
+        self.rows = k + 1
+
+    # the rows filled, each column by name
+    t = property(lambda self: self._t[: self.rows])
+    x = property(lambda self: self._x[: self.rows])
+    tau = property(lambda self: self._tau[: self.rows])
+    tau_applied = property(lambda self: self._tau_applied[: self.rows])
+    command = property(lambda self: self._command[: self.rows])
 
 
 class Robot:
@@ -210,7 +224,9 @@ class Robot:
         self.k = 0  # the next sample to apply
         self.newest: _Command | None = None
         self.counts = RobotCounts()
-        self.log = RobotLog()
+        plant = alone.station.plant
+        self.log = RobotLog(self.num_samples + 1,
+                            plant.num_positions + alone.true_model.num_velocities, na)
         self._lines: dict[str, int] = {}
         n = self.num_samples + 2
         self.published_s = np.full(n, np.nan)  # wall time status k was published
@@ -325,12 +341,8 @@ class Robot:
         self._torque.GetMutableData().get_mutable_value().SetFromVector(torque)
         self.applied_s[k] = self._clock()
         self.publish_status(k + 1)
-        log = self.log
-        log.t.append(context.get_time())
-        log.x.append(self._state.Eval(context).copy())
-        log.tau.append(torque.copy())
-        log.tau_applied.append(self._applied.Eval(context).copy())
-        log.command.append(-1 if self.tripped else self.newest.sequence)
+        self.log.add(context.get_time(), self._state.Eval(context), torque,
+                     self._applied.Eval(context), -1 if self.tripped else self.newest.sequence)
         self.counts.samples += 1
         self.k = k + 1
         try:
@@ -348,15 +360,12 @@ class Robot:
         """Log the last sample, ``t_N``: its state and the command for it if it came (as
         ``simulate`` logs the controller's torque at ``t_N``), else the one held."""
         log, context, k = self.log, self.context, self.k
-        newest, torque = self.newest, log.tau[-1]
+        newest, torque = self.newest, log.tau[-1].copy()
         if not self.tripped and newest.sequence == k:
             torque = newest.torque
             self._torque.GetMutableData().get_mutable_value().SetFromVector(torque)
-        log.t.append(context.get_time())
-        log.x.append(self._state.Eval(context).copy())
-        log.tau.append(torque.copy())
-        log.tau_applied.append(self._applied.Eval(context).copy())
-        log.command.append(-1 if self.tripped else newest.sequence)
+        log.add(context.get_time(), self._state.Eval(context), torque,
+                self._applied.Eval(context), -1 if self.tripped else newest.sequence)
 
     # ------------------------------------------------------------------------ results
     def wire_delays_s(self) -> np.ndarray:
