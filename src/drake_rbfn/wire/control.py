@@ -27,7 +27,7 @@ from __future__ import annotations
 
 import select
 import time
-from dataclasses import dataclass, field
+from array import array
 
 import numpy as np
 
@@ -56,16 +56,17 @@ BLOCKED_S = 20e-6
 """s: a wait for a status that lasted longer than this had none waiting (it arrived then)."""
 
 
-@dataclass
 class StepRecord:
-    """Per stepped status (one entry each): what the deadline monitor measured (s)."""
+    """Per stepped status (one entry each, status 0 aside): what the deadline monitor
+    measured (s), in typed arrays (8 bytes an entry: a long run stays small)."""
 
-    sequence: list = field(default_factory=list)
-    step_s: list = field(default_factory=list)  # ControllerStepper.step alone
-    response_s: list = field(default_factory=list)  # status taken -> command published
-    lateness_s: list = field(default_factory=list)  # published - deadline (> 0: late)
-    taken_s: list = field(default_factory=list)  # the clock when the status was taken
-    published_s: list = field(default_factory=list)  # the clock when the command was sent
+    def __init__(self):
+        self.sequence = array("q")
+        self.step_s = array("d")  # ControllerStepper.step alone
+        self.response_s = array("d")  # status taken -> command published
+        self.lateness_s = array("d")  # published - deadline (> 0: late)
+        self.taken_s = array("d")  # the clock when the status was taken
+        self.published_s = array("d")  # the clock when the command was sent
 
 
 class WireController:

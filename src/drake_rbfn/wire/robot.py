@@ -45,7 +45,7 @@ import numpy as np
 from pydrake.common import RandomGenerator
 from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
 
-from ..diagram import CHECK_PATH_SAMPLES, make_path
+from ..diagram import CHECK_PATH_SAMPLES, check_log_memory, make_path
 from ..mechanisms.mechanism import Mechanism
 from ..mechanisms.paths import check_path
 from ..metrics import torque_metrics, tracking_metrics
@@ -109,6 +109,7 @@ def build_station(scenario: Scenario) -> StationAlone:
     description, description_file = resolve_mechanism(s.mechanism)
     validate_scenario(s, description)
     true_model = Mechanism(description, description_file, com_scale=s.plant.com_scale)
+    check_log_memory(s, true_model)  # the ground truth is logged, as simulate logs it
     path = make_path(s)
     check_path(true_model.kinematics, path, s.duration_s,
                samples_per_s=min(1000.0, CHECK_PATH_SAMPLES / s.duration_s))
