@@ -1,7 +1,7 @@
 """Benchmark: one control step of each controller Diagram alone, sampled at 1 kHz.
 
 Run:  python benchmarks/bench_controller_step.py [--cases circle_full ...] [--steps 1000]
-          [--rounds 3] [--no-blocks] [--json OUT.json]
+          [--rounds 3] [--no-blocks] [--foreign] [--json OUT.json]
 
 For every shipped mechanism x controller (:data:`CASES`: the five-bar's circle, the 3-RRR's
 circle, the Delta's helix, the vertical five-bar's circle), the controller Diagram of the
@@ -39,13 +39,15 @@ median, p99 and max of the step time (us) over the steps, each figure from the f
 (the slowest round's in the JSON; p99's printed beside it), against the targets
 (:data:`TARGETS_US`). The load average at the start and the end is printed and kept.
 
-The desired motion's table is computed in the loop, a batch at a time
-(``DesiredMotion._tabulate``: 2000 grid times a batch with the five-bar's closed-form
-kinematics, 100 with the numeric kinematics of the 3-RRR, the Delta and the vertical
-five-bar, each a Newton solve), so one step in a batch carries a whole batch: 1 % of the steps
-with the numeric kinematics, which is where p99 falls. The steps that computed a batch are
-counted (``tabulating_steps``) and the ``steady_*`` figures leave them out: the step of a loop
-whose desired motion is tabulated before it starts.
+The desired motion is tabulated when the controller is built, before the loop (every grid
+time of the run: :class:`~drake_rbfn.systems.trajectory_source.DesiredMotion`); a step that
+still computed a batch would be counted (``tabulating_steps``, expected 0) and the
+``steady_*`` figures leave such steps out (with none, they are the figures themselves; they
+stay in the JSON for its format). The stepper's construction evaluates the torque and the
+update once (its warm-up: the Context's workspaces and caches), so the first step is a step
+like the others; ``max_over_p99`` is the largest step over the p99 of the same round
+(target at most :data:`MAX_OVER_P99`). ``--foreign`` adds the robots built outside the
+package (:data:`FOREIGN`), written into a temporary folder by the test suite's builders.
 
 Without ``--no-blocks``, one more replay per case with every Python callback of the
 controller's blocks wrapped in a timer (class attributes patched before the Diagram is built;
@@ -89,10 +91,18 @@ CASES = (
     "fivebar_vertical_circle_weights",
 )
 
+# Robots built outside the package (the test suite's own, written into a temporary folder
+# by --foreign): the small light five-bar and the three-loop linkage with CAD part frames
+# (tests/test_foreign_robots.py, Slotine-Li), and the CAD export of scripts/make_cad_export.py
+# (computed torque and Slotine-Li).
+FOREIGN = ("tiny_fivebar_circle_slotine_li", "three_loop_circle_slotine_li", "pick_arm_ctc",
+           "pick_arm_slotine_li")
+
 PERIOD_S = 1e-3  # s, the controller's sample period (1 kHz)
 
-TARGETS_US = {"fivebar": 250.0}  # us, p99 of a control step, by mechanism
-DEFAULT_TARGET_US = 1000.0  # us: every mechanism's controllers (one period at 1 kHz)
+TARGETS_US = {"fivebar": 150.0}  # us, p99 of a control step, by mechanism
+DEFAULT_TARGET_US = 250.0  # us: every other mechanism's controllers, foreign ones included
+MAX_OVER_P99 = 3.0  # no step above this many times its case's p99 (CPU clock)
 
 CLOCKS = ("wall", "cpu")  # time.perf_counter_ns, time.thread_time_ns
 
@@ -104,10 +114,31 @@ def _positive_int(text: str) -> int:
     return value
 
 
-def record(case: str, steps: int) -> dict:
+def write_foreign(folder: Path) -> dict[str, Path]:
+    """The :data:`FOREIGN` robots' scenarios written into ``folder``: name -> scenario path."""
+    root = Path(__file__).resolve().parents[1]
+    for sub in ("tests", "scripts"):
+        if str(root / sub) not in sys.path:
+            sys.path.insert(0, str(root / sub))
+    import make_cad_export
+
+    from test_foreign_robots import three_loop_scenario, tiny_fivebar_scenario
+
+    ctc = make_cad_export.prepare(folder)
+    sl = ctc.with_name("pick_arm_slotine_li.yaml")
+    sl.write_text(ctc.read_text().replace(
+        "  kind: ctc\n", "  kind: slotine_li\n  slotine_li: {friction_columns: true, "
+        "bias_column: true, coulomb_max_Nm: 0.1, viscous_max_Nms: 0.05, bias_max_Nm: 0.4}\n"))
+    return {"tiny_fivebar_circle_slotine_li": tiny_fivebar_scenario(folder),
+            "three_loop_circle_slotine_li": three_loop_scenario(folder),
+            "pick_arm_ctc": ctc, "pick_arm_slotine_li": sl}
+
+
+def record(case: str, steps: int, path=None) -> dict:
     """The closed loop of ``case`` sampled at :data:`PERIOD_S`, ``steps`` periods long: the
     scenario and, per period (rows), ``q_a`` (rad), ``v_a`` (rad/s) and ``tau`` (N m)."""
-    s = load_scenario(case)
+    s = load_scenario(path or case)
+    s.name = case
     s.controller.sample_period_s = PERIOD_S
     s.duration_s = steps * PERIOD_S
     s.metric_window_start_s = 0.0
@@ -121,7 +152,7 @@ def record(case: str, steps: int) -> dict:
             "tau": run.tau[:steps], "wall_s": wall}
 
 
-def replay(recorded: dict) -> dict:
+def replay(recorded: dict, on_ready=None) -> dict:
     """Drive a fresh controller Diagram of the recorded scenario from the recorded
     measurements, one control step a period (module docstring). Returns per step (rows):
     ``wall`` and ``cpu``, its wall and CPU time (s), ``tau`` the torque (N m), and
@@ -137,6 +168,8 @@ def replay(recorded: dict) -> dict:
 
     s = recorded["scenario"]
     stepper = ControllerStepper(build_controller(s), recorded["q_a"][0])
+    if on_ready is not None:  # built and warmed up: what follows is the loop
+        on_ready()
     q_a, v_a = recorded["q_a"], recorded["v_a"]
     steps = len(q_a)
     wall, cpu = np.empty(steps), np.empty(steps)
@@ -212,7 +245,7 @@ def per_block(recorded: dict) -> dict:
     for cls, attr, value in patched:
         setattr(cls, attr, timer.wrap(f"{cls.__name__}.{attr}", value))
     try:
-        times = replay(recorded)["wall"]
+        times = replay(recorded, on_ready=timer.reset)["wall"]
     finally:
         for cls, attr, value in patched:
             setattr(cls, attr, value)
@@ -282,14 +315,24 @@ def main(argv=None) -> dict:
                         help="interleaved rounds of replays (each figure: the fastest round)")
     parser.add_argument("--no-blocks", action="store_true", help="skip the per-block table")
     parser.add_argument("--json", default=None, help="write the figures to this JSON file")
+    parser.add_argument("--foreign", action="store_true",
+                        help="add the robots built outside the package (FOREIGN)")
     args = parser.parse_args(argv)
+    paths = {}
+    if args.foreign:
+        import tempfile
+        import warnings
+
+        warnings.filterwarnings("ignore", message=".*visuals? not found")  # the export's meshes
+        paths = write_foreign(Path(tempfile.mkdtemp(prefix="bench_foreign_")))
+        args.cases = list(args.cases) + [c for c in FOREIGN if c not in args.cases]
     load_before = os.getloadavg()
     print(f"machine: {platform.machine()}, {os.cpu_count()} cores; python "
           f"{platform.python_version()}; load average {load_before[0]:.2f} (1 min) at the start",
           flush=True)
     recorded = {}
     for case in args.cases:
-        recorded[case] = record(case, args.steps)
+        recorded[case] = record(case, args.steps, paths.get(case))
         print(f"recorded {case}: {args.steps} steps of the closed loop sampled at "
               f"{1e3 * PERIOD_S:g} ms in {recorded[case]['wall_s']:.1f} s", flush=True)
     rounds = {clock: defaultdict(list) for clock in CLOCKS}
@@ -315,11 +358,12 @@ def main(argv=None) -> dict:
               "cases": {}}
     print(f"\none control step (read inputs, torque, adaptive update), {args.steps} steps a "
           f"case, us; each figure the fastest of {args.rounds} rounds, the slowest in brackets; "
-          f"median on the CPU clock; 'steady': without the steps that tabulated the desired "
-          f"motion (tab.); load average {load_after[0]:.2f} at the end")
+          f"median on the CPU clock; 'max/p99': the largest CPU step over the p99 (target "
+          f"<= {MAX_OVER_P99:g}); 'tab.': steps that tabulated the desired motion; load average "
+          f"{load_after[0]:.2f} at the end")
     print(f"  {'case':36s} {'median':>6s} {'p99 wall':>14s} {'p99 CPU':>14s} "
-          f"{'steady CPU':>10s} {'max wall':>8s} {'tab.':>4s} {'target':>6s}  p99 ok? "
-          "wall/CPU/steady")
+          f"{'max/p99':>7s} {'max wall':>8s} {'tab.':>4s} {'target':>6s}  ok? "
+          "wall/CPU/max")
     for case in args.cases:
         s = recorded[case]["scenario"]
         target = TARGETS_US.get(s.mechanism, DEFAULT_TARGET_US)
@@ -336,15 +380,16 @@ def main(argv=None) -> dict:
             figures["meets_target"] = figures["p99_us"] <= target
             steady = figures["steady_p99_us"]
             figures["meets_target_steady"] = steady is not None and steady <= target
+            # the round of the fastest p99: its largest step against that p99
+            figures["max_over_p99"] = min(r["max_us"] / r["p99_us"] for r in rounds[clock][case])
             entry[clock] = figures
         report["cases"][case] = entry
         w, c = entry["wall"], entry["cpu"]
         ok = "/".join("yes" if v else "MISS" for v in (
-            w["meets_target"], c["meets_target"], c["meets_target_steady"]))
-        steady = f"{c['steady_p99_us']:10.0f}" if c["steady_p99_us"] is not None else f"{'-':>10s}"
+            w["meets_target"], c["meets_target"], c["max_over_p99"] <= MAX_OVER_P99))
         print(f"  {case:36s} {c['median_us']:6.0f} {w['p99_us']:6.0f} ({w['p99_slowest_us']:5.0f})"
-              f" {c['p99_us']:6.0f} ({c['p99_slowest_us']:5.0f}) {steady} {w['max_us']:8.0f} "
-              f"{tabulating[case]:4d} {target:6.0f}  {ok}")
+              f" {c['p99_us']:6.0f} ({c['p99_slowest_us']:5.0f}) {c['max_over_p99']:7.1f} "
+              f"{w['max_us']:8.0f} {tabulating[case]:4d} {target:6.0f}  {ok}")
     worst = max(torque_diff.values())
     print(f"replayed torques against the closed loop's: largest difference {worst:.3g} N m")
     if not args.no_blocks:

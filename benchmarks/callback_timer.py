@@ -18,6 +18,11 @@ class CallbackTimer:
         self.exclusive = defaultdict(float)
         self._stack = []
 
+    def reset(self) -> None:
+        """Forget every call counted so far (e.g. a setup's, before the loop to be timed)."""
+        self.calls.clear()
+        self.exclusive.clear()
+
     def wrap(self, name, function):
         def timed(*args, **kwargs):
             start = time.perf_counter()

@@ -40,7 +40,7 @@ def test_the_report_has_the_run_and_the_machine(report):
 def test_each_clock_gives_positive_ordered_figures(report):
     case = report["cases"]["circle_ctc"]
     assert case["mechanism"] == "fivebar" and case["controller"] == "ctc"
-    assert case["target_p99_us"] == 250.0
+    assert case["target_p99_us"] == 150.0
     for clock in ("wall", "cpu"):
         f = case[clock]
         for key in ("median", "p99", "max", "first_step"):
@@ -67,11 +67,12 @@ def test_the_replay_commands_the_closed_loops_torques(report):
 def test_the_per_block_table_counts_the_callbacks_of_a_step(report):
     b = report["cases"]["circle_ctc"]["per_block"]
     blocks = b["blocks"]
-    # once a step: the model torque, the desired motion; the two holds: an output and a latch
+    # once a step: the model torque, the desired motion; no holds (stepped, nothing reads
+    # the controller between samples) and no tabulation in the loop
     assert blocks["NominalDynamics._calc_tau"]["calls_per_step"] == 1.0
     assert blocks["DesiredMotion._calc"]["calls_per_step"] == 1.0
-    assert blocks["SampleAndHold._calc_y"]["calls_per_step"] == 2.0
-    assert blocks["SampleAndHold._latch"]["calls_per_step"] == 2.0
+    assert not any(name.startswith(("SampleAndHold", "DesiredMotion._tabulate"))
+                   for name in blocks)
     assert all(row["us_per_call"] > 0 for row in blocks.values())
     assert b["python_us_per_step"] < b["step_mean_us"]
     assert b["hollow_median_us"] > 0
