@@ -154,17 +154,9 @@ class PinocchioStep:
         psi[self.passive] = -pinv @ Ja
         v = psi @ v_a
         pin.computeJointJacobiansTimeVariation(model, data, q, v)
-
-        def point_rate(frame):
-            # d/dt of a point's Jacobian: the LOCAL_WORLD_ALIGNED time variation is the
-            # spatial one; the classical adds w x (the linear Jacobian), w the frame's rate
-            J = pin.getFrameJacobian(model, data, frame, self.lwa)
-            w = J[3:] @ v
-            skew = np.array([[0, -w[2], w[1]], [w[2], 0, -w[0]], [-w[1], w[0], 0]])
-            return pin.getFrameJacobianTimeVariation(model, data, frame, self.lwa)[:3] + (
-                skew @ J[:3])
-
-        Jd = np.vstack([point_rate(a) - point_rate(b) for a, b in self.frames])
+        Jd = np.vstack([pin.getFrameJacobianTimeVariation(model, data, a, self.lwa)[:3]
+                        - pin.getFrameJacobianTimeVariation(model, data, b, self.lwa)[:3]
+                        for a, b in self.frames])
         psid = np.zeros_like(psi)
         psid[self.passive] = -pinv @ (Jd @ psi)
         u, zero = psi @ v_r, np.zeros(model.nv)
