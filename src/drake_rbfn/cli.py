@@ -229,8 +229,7 @@ def _cmd_tune(args) -> int:
 
 def _scenario_from_args(args):
     """The scenario named by ``args.scenario`` with the --plant/--time-step/--duration overrides."""
-    from .scenario import load_scenario, validate_scenario
-    from .studies.reproduce import shorten
+    from .scenario import load_scenario, shorten, validate_scenario
 
     scenario = load_scenario(args.scenario, profile=getattr(args, "profile", None))
     if args.plant:

@@ -193,6 +193,14 @@ def load_scenario(name_or_path: str | Path, *, profile: str | Path | None = None
     return scenario
 
 
+def shorten(scenario: Scenario, duration_s: float) -> None:
+    """Run ``scenario`` for ``duration_s``; a metric window that would start at or after the
+    end starts at half of it instead."""
+    scenario.duration_s = duration_s
+    if scenario.metric_window_start_s >= duration_s:
+        scenario.metric_window_start_s = duration_s / 2
+
+
 def profile_dir() -> Path:
     return scenario_dir() / "profiles"
 

@@ -24,7 +24,13 @@ from pathlib import Path
 import pydrake
 
 from ..mechanisms.mechanism import load_mechanism
-from ..scenario import PAPER_CASES, load_scenario, scenario_from_yaml, scenario_to_yaml
+from ..scenario import (  # shorten: re-exported, it lived here
+    PAPER_CASES,
+    load_scenario,
+    scenario_from_yaml,
+    scenario_to_yaml,
+    shorten,
+)
 from ..simulate import SimulationResult, simulate
 from ..viz.plots import PAPER_FIGURES, family_cases, family_figures
 from .analysis import rbfn_diagnostics
@@ -90,14 +96,6 @@ def load_cases(names, *, plant: str, duration_s: float | None = None,
             shorten(s, duration_s)
         scenarios[name] = s
     return scenarios
-
-
-def shorten(scenario, duration_s: float) -> None:
-    """Run ``scenario`` for ``duration_s``; a metric window that would start at or after the
-    end starts at half of it instead."""
-    scenario.duration_s = duration_s
-    if scenario.metric_window_start_s >= duration_s:
-        scenario.metric_window_start_s = duration_s / 2
 
 
 def _run_case(scenario_yaml: str) -> SimulationResult:

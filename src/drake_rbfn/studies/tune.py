@@ -82,9 +82,9 @@ from ..scenario import (
     resolve_mechanism,
     scenario_dir,
     scenario_to_yaml,
+    shorten,
     validate_scenario,
 )
-from .reproduce import shorten
 from .sweep.execute import _execute, _init_worker, _terminate
 from .sweep.spec import DERIVED_METRIC, DivergenceConfig, _field_types
 from .sweep.table import _cell, _flatten, metric_columns
