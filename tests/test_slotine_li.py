@@ -92,7 +92,11 @@ def test_tau_is_linear_in_the_state(controller, workspace_states, rng):
     theta = rng.uniform(0.5, 1.5, size=controller.regressor.num_parameters)
     context.SetContinuousState(theta)
     tau = controller.GetOutputPort("tau").Eval(context)
-    Y = controller.regressor(s.q, s.v, values["v_ref"], values["vdot_ref"])
+    # the block's own Y_a (its cache entry; a regressor call of the test's own would close the
+    # loops from another start, equal only to Newton's tolerance)
+    Y = controller._regressor(context)
+    np.testing.assert_allclose(Y, controller.regressor(s.q, s.v, values["v_ref"],
+                                                       values["vdot_ref"]), rtol=1e-10)
     np.testing.assert_allclose(tau, Y @ theta, rtol=1e-14, atol=0)
 
 
@@ -103,7 +107,7 @@ def test_derivatives_are_minus_gamma_y_transpose_r(controller, workspace_states,
         _fix_inputs(controller, context, values)
         # inside the box, away from its boundary layer: the law unprojected
         derivatives = controller.EvalTimeDerivatives(context).CopyToVector()
-        Y = controller.regressor(s.q, s.v, values["v_ref"], values["vdot_ref"])
+        Y = controller._regressor(context)  # the block's own Y_a (see above)
         want = -controller.gamma * (Y.T @ values["r"])
         np.testing.assert_allclose(derivatives, want, rtol=1e-14, atol=1e-300)
         assert np.abs(want).max() > 0  # non-vacuous

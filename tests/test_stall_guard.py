@@ -59,7 +59,9 @@ def flipped_weight_law(monkeypatch):
 
     def flipped(self, *args, **kwargs):
         init(self, *args, **kwargs)
-        self._neg_g1_w = -self._neg_g1_w  # -G_W per weight, the factor of (Psi r + ...)
+        # -G_W per weight, the factor of (Psi r + ...): flipped in place, since the compiled
+        # law holds the block's arrays
+        self._neg_g1_w *= -1.0
 
     monkeypatch.setattr(RbfnBank, "__init__", flipped)
 
