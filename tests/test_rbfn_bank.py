@@ -909,12 +909,21 @@ def test_tuned_scenarios_build_with_their_inputs(name):
 # --- the hot paths against the reference formulas ----------------------------------------------
 
 
-def reference_bank(config, tune, state, signals, r):
+def reference_bank(config, tune, state, signals, r, *, continuous=True):
     """y and the derivatives (W, c, sigma) of the bank as first written, on (Na, L, d) arrays
-    with the module's functions: the reference for the bank's flat, fused hot paths."""
+    with the module's functions: the reference for the bank's flat, fused hot paths.
+    ``continuous``: the state put onto the bounds first (a sampled bank takes it as it is)."""
     na = len(r)
     L, d, bias = config.num_units, config.input_dim, config.bias_unit
-    W, c, sigma = unpack(state, na, L, d, bias)
+    W, c, sigma = (a.copy() for a in unpack(state, na, L, d, bias))
+    # continuous mode: evaluated at the state put onto the bounds (tests/test_rbfn_width_bound)
+    if continuous and math.isfinite(config.weight_bound):
+        norms = np.linalg.norm(W, axis=1)
+        W *= np.minimum(1.0, config.weight_bound / norms)[:, None]
+    if continuous:
+        c = np.clip(c, -config.centre_bound, config.centre_bound)
+        sigma = np.clip(sigma, config.sigma_min if config.sigma_min > 0 else -np.inf,
+                        config.sigma_max)
     c0 = np.broadcast_to(config.initial_centres_array(), c.shape)
     s0 = np.full(sigma.shape, config.initial_sigma)
     x = network_inputs(config, signals)  # (Na, d)
@@ -1050,7 +1059,7 @@ def test_sampled_output_and_update_match_the_reference(law, tune, bias, rng):
             bank.GetInputPort("r").FixValue(context, r)
         y = bank.GetOutputPort("y").Eval(context).copy()
         updated = bank.EvalUniquePeriodicDiscreteUpdate(context).get_vector(0).CopyToVector()
-        want_y, want_rate = reference_bank(config, tune, state, signals, r)
+        want_y, want_rate = reference_bank(config, tune, state, signals, r, continuous=False)
         np.testing.assert_allclose(y, want_y, rtol=1e-14, atol=1e-14)
         np.testing.assert_allclose(updated, onto_bounds(bank, state + T * want_rate), rtol=0,
                                    atol=1e-14 * np.abs(state).max())

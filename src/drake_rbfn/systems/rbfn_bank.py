@@ -69,7 +69,11 @@ Projection (either law, when a bound is finite): ``sigma_min <= sigma <= sigma_m
 boundary layer of relative width ``projection_layer`` inside each bound, the component of the
 update that points outward is scaled by ``1 - s^2 (3 - 2 s)`` (s from 0 at the layer's inner
 edge to 1 at the bound and beyond), so it vanishes on the bound: the set is invariant and the
-update is continuous (Lipschitz), which the error-controlled integrator needs. Removing an
+update is continuous (Lipschitz), which the error-controlled integrator needs. In continuous
+mode the output and the law are evaluated at the state projected onto the bounds (the
+identity inside them): an integrator's trial stage past a bound (a width through sigma_min to
+a negative value) is evaluated on the bound, where the outward rate is zero, instead of
+stopping the run (:meth:`RbfnBank._onto_bounds`). Removing an
 outward component of the update can only lower V when the ideal parameters lie inside the
 layer's inner edge (convex sets, scalar gains), so the derivation above still holds.
 
@@ -537,6 +541,9 @@ class RbfnBank(LeafSystem):
             math.isfinite(b) for b in (config.sigma_max, config.centre_bound, config.weight_bound)
         ) or config.sigma_min > 0
         self._robust = config.robust_gain > 0
+        # continuous mode with a bound: the output and the law see the state on the bounds
+        # (_onto_bounds); sampled, the update's step puts the state there (_clip_to_bounds)
+        self._hold_bounds = self._project and self._period == 0
         # Paper law: per state entry, its joint and minus its law's learning rate. Every law has
         # the leakage term -G |r_i| (entry), so all of them are one product over the state; the
         # weights add -G1 R r_i. Weights-only mode has rate 0 on the centres and variances.
@@ -718,10 +725,41 @@ class RbfnBank(LeafSystem):
         ``activations``, the activations (:meth:`_activations`; else None). Read-only: the
         sampled mode shares them between the output and the update."""
         x = self._state(context)
+        if self._hold_bounds:
+            self._onto_bounds(x)
         self._check_sigma(context, x)
         diff = self._input_minus_centres(context, x)
         d2 = self._sum_over_inputs(diff * diff)
         return x, diff, d2, self._activations(x, d2) if activations else None
+
+    def _onto_bounds(self, x) -> None:
+        """Continuous mode: the state ``x`` (a copy) put onto the projection's bounds, in place,
+        before the output and the law use it.
+
+        The projected flow never leaves the bounds, but an explicit Runge-Kutta stage of the
+        error-controlled integrator evaluates the law at a trial state ``x + h k``, which a
+        large rate can carry through a bound (a width past sigma_min to a negative value,
+        where the networks are undefined). Evaluating at the projected state makes the law
+        ``f(P(x))``: the same inside the bounds (P is the identity there, bit for bit),
+        defined and Lipschitz everywhere (P is), and with zero outward rate at and beyond a
+        bound (the smooth projection's), so the integrator's error control sees the clipped
+        stage and shortens the step instead of the run stopping. The state itself is the
+        accepted steps', inside the bounds up to the integrator's error. The widths are held
+        from below only by a positive ``sigma_min`` (sigma = 0 is no bound: a non-positive
+        width there still stops the run, :meth:`_check_sigma`).
+        """
+        cfg = self._config
+        nw, nc = self._offsets
+        if math.isfinite(cfg.weight_bound):
+            W = x[:nw].reshape(self._na, self._M)
+            norms = np.sqrt(np.sum(W * W, axis=-1))
+            over = norms > cfg.weight_bound
+            W[over] *= (cfg.weight_bound / norms[over])[:, None]
+        if math.isfinite(cfg.centre_bound):
+            np.clip(x[nw:nc], -cfg.centre_bound, cfg.centre_bound, out=x[nw:nc])
+        lower = cfg.sigma_min if cfg.sigma_min > 0 else -math.inf
+        if lower > -math.inf or math.isfinite(cfg.sigma_max):
+            np.clip(x[nc:], lower, cfg.sigma_max, out=x[nc:])
 
     def _state(self, context) -> np.ndarray:
         """The parameters' state vector, continuous or (sampled) discrete."""
