@@ -100,6 +100,8 @@ def _cmd_simulate(args) -> int:
         series["theta_hat"] = result.theta_hat
     np.savez_compressed(args.out / f"{scenario.name}_timeseries.npz", **series)
     metrics = {**result.metrics, "simulator_stats": result.stats, "scenario": scenario.name}
+    if result.loop_margins is not None:  # a sampled loop's margins (and their warning)
+        metrics["loop_margins"] = result.loop_margins
     (args.out / f"{scenario.name}_metrics.json").write_text(json.dumps(metrics, indent=2) + "\n")
     print(f"  {_error_line(result.metrics)}")
     print(f"wrote {args.out / (scenario.name + '_timeseries.npz')} and the metrics JSON")
@@ -241,6 +243,35 @@ def _scenario_from_args(args):
         shorten(scenario, args.duration)
     validate_scenario(scenario)
     return scenario
+
+
+def _cmd_design(args) -> int:
+    from .diagram import design_for_loop
+    from .loop_design import report_lines
+    from .scenario import load_scenario, scenario_to_yaml
+
+    for flag, value, ok, expected in (
+            ("--phase-margin", args.phase_margin, lambda x: 0 < x < 90, "in (0, 90) deg"),
+            ("--gain-margin", args.gain_margin, lambda x: x >= 0, ">= 0 dB")):
+        if value is not None and not ok(value):
+            raise ValueError(f"{flag} {value:g}: expected a value {expected}")
+    scenario = load_scenario(args.scenario, profile=args.profile)
+    report = design_for_loop(scenario, phase_margin_deg=args.phase_margin,
+                             gain_margin_db=args.gain_margin)
+    print("\n".join(report_lines(report)))
+    designed = report.designed
+    designed.name = f"{scenario.name}_designed"
+    out = args.out or Path("out") / f"{designed.name}.yaml"
+    out.parent.mkdir(parents=True, exist_ok=True)
+    target = report.designs[0].margins
+    out.write_text(
+        f"# {scenario.name}" + (f" under the {scenario.profile} profile" if scenario.profile
+                                else "")
+        + ", its gains designed for the sampled loop by drake-rbfn design (docs/hardware.md"
+        f"#designed-for-the-loop); worst phase margin {target.phase_margin_deg:.1f} deg\n"
+        + scenario_to_yaml(designed))
+    print(f"wrote {out} (drake-rbfn simulate {out})")
+    return 0
 
 
 def _cmd_diagram(args) -> int:
@@ -469,6 +500,24 @@ def make_parser() -> argparse.ArgumentParser:
                           "depend on it, not on the workers)")
     tun.add_argument("--no-figures", action="store_true", help="skip figures/")
     tun.set_defaults(func=_cmd_tune)
+
+    des = sub.add_parser(
+        "design",
+        help="design a sampled scenario's gains for its loop (a stated phase margin): print "
+             "each joint's crossover and margins, scenario's and designed; write the scenario",
+    )
+    des.add_argument("scenario", help="scenario name (e.g. circle_slotine_li) or YAML file")
+    des.add_argument("--profile", default=None,
+                     help="apply a profile (e.g. hardware: scenarios/profiles/)")
+    des.add_argument("--phase-margin", type=float, default=None, metavar="DEG",
+                     help="the margin to keep (default: controller.design.phase_margin_deg, "
+                          "or 45)")
+    des.add_argument("--gain-margin", type=float, default=None, metavar="DB",
+                     help="the gain margin to keep too (default: controller.design."
+                          "gain_margin_db)")
+    des.add_argument("--out", type=Path, default=None,
+                     help="the designed scenario (default out/SCENARIO_designed.yaml)")
+    des.set_defaults(func=_cmd_design)
 
     dia = sub.add_parser(
         "diagram", help="draw the closed-loop diagram of a scenario as SVG (Graphviz's dot)"

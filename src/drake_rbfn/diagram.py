@@ -30,6 +30,7 @@ import numpy as np
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import LogVectorOutput
 
+from . import loop_design
 from .controller import ControllerHandles, make_controller
 from .mechanisms.mechanism import Mechanism
 from .mechanisms.paths import CirclePath, HelixPath, LinearPath, SplinePath, check_path
@@ -64,6 +65,8 @@ class DiagramHandles:
     systems: dict  # name -> LeafSystem
     loggers: dict  # name -> VectorLogSink
     initial_state: tuple[np.ndarray, np.ndarray]  # (q_O, v_O) of the plant
+    # a sampled loop's margins per joint (loop_design.LoopReport.as_dict); None: continuous
+    loop_margins: dict | None = None
 
     def set_initial_state(self, root_context) -> None:
         q_O, v_O = self.initial_state
@@ -98,10 +101,15 @@ def make_path(scenario: Scenario):
     )
 
 
-def designed_gains(scenario: Scenario, nominal, points) -> Scenario:
+def designed_gains(scenario: Scenario, nominal, points, *, path=None) -> Scenario:
     """A copy of ``scenario`` with the gains of its ``controller.design`` (see
     :class:`~drake_rbfn.scenario.DesignConfig`), the nominal model's Ma averaged over the task
-    ``points``; the copy's design is off, its gains explicit (so it reruns as it ran)."""
+    ``points``; the copy's design is off, its gains explicit (so it reruns as it ran). The
+    margin design (``phase_margin_deg``) needs the ``path``: :func:`loop_design.design`."""
+    if scenario.controller.design.phase_margin_deg > 0:
+        samples = loop_design.path_samples(nominal, path, scenario.duration_s,
+                                           scenario.initial_point_m)
+        return loop_design.design(scenario, nominal, samples).designed
     s = scenario_from_yaml(scenario_to_yaml(scenario))
     d, c = s.controller.design, s.controller
     w, na = d.bandwidth_rad_s, nominal.num_active
@@ -237,10 +245,10 @@ def build_controller(scenario: Scenario, *, hold: str | None = None) -> Controll
     validate_scenario(s, description)
     nominal = Mechanism(description, description_file, com_scale=s.controller.nominal_com_scale)
     path = make_path(s)
-    if s.controller.design.bandwidth_rad_s > 0:
+    if s.controller.design.bandwidth_rad_s > 0 or s.controller.design.phase_margin_deg > 0:
         points = [s.initial_point_m] + [path.evaluate(t)[0]
                                         for t in np.linspace(0, s.duration_s, 101)]
-        s = designed_gains(s, nominal, points)
+        s = designed_gains(s, nominal, points, path=path)
     if hold is None:
         hold = ("none" if s.controller.sample_period_s > 0 else
                 "zero_delay" if s.plant.kind == "sap" else "zoh")
@@ -270,8 +278,8 @@ def build_diagram(scenario: Scenario, *, meshcat=None) -> DiagramHandles:
     # the initial point and 101 points of the path: where the gains are sized and the explicit
     # step checked
     points = [s.initial_point_m] + [path.evaluate(t)[0] for t in np.linspace(0, s.duration_s, 101)]
-    if s.controller.design.bandwidth_rad_s > 0:
-        s = designed_gains(s, nominal_model, points)
+    if s.controller.design.bandwidth_rad_s > 0 or s.controller.design.phase_margin_deg > 0:
+        s = designed_gains(s, nominal_model, points, path=path)
     for line in torque_scale_warnings(s, inertia_scale(nominal_model, points)):
         warnings.warn(line, TorqueScaleWarning, stacklevel=2)
     if s.plant.kind == "sap":  # the explicit step's limits, with Ma along the run (IK)
@@ -289,6 +297,12 @@ def build_diagram(scenario: Scenario, *, meshcat=None) -> DiagramHandles:
     station = make_station(true_model, s, sample_period_s=c.sample_period_s)
     controller = make_controller(s, nominal_model, path, grid_period_s=grid,
                                  hold=loop_hold(s))
+    margins = None
+    if c.sample_period_s > 0:  # the sampled loop's margins, a warning when they are low
+        report = loop_margins(s, nominal_model, path,
+                              adaptive=controller.systems.get("slotine_li"))
+        loop_design.warn_if_low(report)
+        margins = report.as_dict()
     builder = DiagramBuilder()
     builder.AddSystem(station.diagram)
     builder.AddSystem(controller.diagram)
@@ -341,4 +355,36 @@ def build_diagram(scenario: Scenario, *, meshcat=None) -> DiagramHandles:
         systems=controller.systems,
         loggers=loggers,
         initial_state=(q0, v0),
+        loop_margins=margins,
     )
+
+
+def design_for_loop(scenario: Scenario, *, phase_margin_deg: float | None = None,
+                    gain_margin_db: float | None = None) -> loop_design.LoopReport:
+    """``drake-rbfn design``: the gains of ``scenario`` (its own design resolved) and those
+    designed for its sampled loop (:func:`loop_design.design`), with the designed scenario.
+    The targets: the given ones, else the scenario's ``controller.design`` (45 deg if off)."""
+    s = scenario
+    description, description_file = resolve_mechanism(s.mechanism)
+    validate_scenario(s, description)
+    nominal = Mechanism(description, description_file, com_scale=s.controller.nominal_com_scale)
+    path = make_path(s)
+    d = s.controller.design
+    pm = phase_margin_deg or d.phase_margin_deg or 45.0
+    gm = d.gain_margin_db if gain_margin_db is None else gain_margin_db
+    if d.bandwidth_rad_s > 0 or d.phase_margin_deg > 0:
+        points = [s.initial_point_m] + [path.evaluate(t)[0]
+                                        for t in np.linspace(0, s.duration_s, 101)]
+        s = designed_gains(s, nominal, points, path=path)
+    samples = loop_design.path_samples(nominal, path, s.duration_s, s.initial_point_m)
+    return loop_design.design(s, nominal, samples, phase_margin_deg=pm, gain_margin_db=gm)
+
+
+def loop_margins(scenario: Scenario, nominal, path, *, adaptive=None
+                 ) -> loop_design.LoopReport:
+    """The margins of a sampled ``scenario``'s gains (its design resolved) in its loop
+    (:func:`loop_design.loop_report`), with the ``nominal`` model along ``path``;
+    ``adaptive``: its SlotineLiController if built (else made here)."""
+    samples = loop_design.path_samples(nominal, path, scenario.duration_s,
+                                       scenario.initial_point_m)
+    return loop_design.loop_report(scenario, nominal, samples, adaptive=adaptive)

@@ -94,10 +94,28 @@ class DesignConfig:
     ``K_i = omega * mean(Ma_ii)`` over the path (``Ma rdot = -K r`` then decays at ~omega too: a
     double pole at omega, critically damped, on any robot's scale). The resolved gains are
     written into the run's scenario. 0 (the default): the gains as given.
+
+    With ``phase_margin_deg`` > 0 instead (a sampled controller), the gains are designed for
+    the loop they run in (:mod:`drake_rbfn.loop_design`, ``drake-rbfn design``): each joint's
+    discrete-time loop with the sample period, the delay, the velocity estimate and the current
+    loop, over the joint's inertia range along the path; the highest bandwidth omega whose
+    gains keep the margins (computed torque's ``Kp = omega^2``, ``Kv = 2 zeta omega``; the
+    sliding controllers' ``K Lambda / Ma = omega^2`` with the damping ratio zeta >= 1, zeta =
+    1 the double pole above), and the adaptation's rates bounded so that the loop keeps them
+    with the adaptation in it (``adaptation``).
     """
 
     bandwidth_rad_s: float = 0.0  # rad/s, omega; 0: off
-    damping_ratio: float = 1.0  # zeta of computed torque's error dynamics
+    damping_ratio: float = 1.0  # zeta of computed torque's error dynamics (the margin design:
+    # of every controller's pair; >= 1 for the sliding controllers)
+    phase_margin_deg: float = 0.0  # deg, the margin the designed loop keeps; 0: off
+    gain_margin_db: float = 0.0  # dB, the gain margin it keeps too (0: none asked)
+    # bound the adaptation rates (Slotine-Li's Gamma, the network's learning rates) so that the
+    # loop keeps the margins with the adaptation's integral action in it
+    adaptation: bool = True
+    # the share of phase_margin_deg the adaptation may take: the feedback gains are designed
+    # for phase_margin_deg x (1 + this), the rates bounded to keep phase_margin_deg
+    adaptation_share: float = 0.2
 
 
 @dataclass
@@ -364,6 +382,39 @@ def _one_value_for_all_joints(s: Scenario, na: int) -> None:
             setattr(owner, name, list(value) * na)
 
 
+def _validate_margin_design(s: Scenario) -> None:
+    """The margin design's fields (DesignConfig): ranges, and a loop it applies to."""
+    d = s.controller.design
+    pm = d.phase_margin_deg
+    if not (np.isfinite(pm) and 0 <= pm < 90):
+        raise ValueError(
+            f"controller.design.phase_margin_deg = {pm!r}: expected a value in [0, 90) deg "
+            "(0: off)")
+    if not (np.isfinite(d.gain_margin_db) and d.gain_margin_db >= 0):
+        raise ValueError(
+            f"controller.design.gain_margin_db = {d.gain_margin_db!r}: expected a value >= 0 dB")
+    if not (0 < d.adaptation_share < 1):
+        raise ValueError(
+            f"controller.design.adaptation_share = {d.adaptation_share!r}: expected a value in "
+            "(0, 1)")
+    if pm == 0:
+        return
+    if d.bandwidth_rad_s > 0:
+        raise ValueError(
+            f"controller.design.phase_margin_deg = {pm:g} and bandwidth_rad_s = "
+            f"{d.bandwidth_rad_s:g} are both given: two designs; keep one")
+    if not s.controller.sample_period_s > 0:
+        raise ValueError(
+            f"controller.design.phase_margin_deg = {pm:g} needs a sampled controller: set "
+            "controller.sample_period_s > 0 (the continuous loop with ideal sensors has no "
+            "sampling, delay or velocity filter to design for)")
+    if s.controller.kind != "ctc" and d.damping_ratio < 1:
+        raise ValueError(
+            f"controller.design.damping_ratio = {d.damping_ratio:g} with phase_margin_deg: the "
+            f"sliding controllers' pair (Lambda, K / Ma) is real; expected >= 1 for kind "
+            f"{s.controller.kind!r}")
+
+
 def validate_scenario(s: Scenario, mechanism: MechanismDescription | None = None) -> None:
     """Check every field's range (not yet the path against the workspace: see diagram).
 
@@ -452,13 +503,16 @@ def validate_scenario(s: Scenario, mechanism: MechanismDescription | None = None
             " rad/s (0: off)"
         )
     _positive(d.damping_ratio, "controller.design.damping_ratio")
+    _validate_margin_design(s)
+    designed = ("bandwidth_rad_s", d.bandwidth_rad_s) if d.bandwidth_rad_s > 0 else (
+        ("phase_margin_deg", d.phase_margin_deg) if d.phase_margin_deg > 0 else None)
     defaults = ControllerConfig()
     for name in ("Kp", "Kv", "Lambda", "K"):
-        if d.bandwidth_rad_s > 0:  # the design sets them: they must not be given too
+        if designed:  # the design sets them: they must not be given too
             if getattr(c, name) != getattr(defaults, name):
                 raise ValueError(
                     f"controller.{name} = {getattr(c, name)!r} and controller.design."
-                    f"bandwidth_rad_s = {d.bandwidth_rad_s:g} are both given: the design sets "
+                    f"{designed[0]} = {designed[1]:g} are both given: the design sets "
                     "Kp, Kv, Lambda and K; remove one"
                 )
             continue

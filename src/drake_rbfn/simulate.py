@@ -44,6 +44,8 @@ class SimulationResult:
     tau_applied: np.ndarray | None = None
     metrics: dict = field(default_factory=dict)
     stats: dict = field(default_factory=dict)
+    # a sampled loop's margins per joint (loop_design; DiagramHandles.loop_margins), else None
+    loop_margins: dict | None = None
 
     def __getstate__(self):
         # SimulatorConfig (inside the scenario) does not pickle; carry the scenario as YAML.
@@ -410,6 +412,7 @@ def run(
         tau_applied=tau_applied,
         tau_parts=parts,
         loop_closure_error_m=gaps,
+        loop_margins=handles.loop_margins,
     )
     if "rbfn_parameters" in handles.loggers:
         rlog = log("rbfn_parameters")

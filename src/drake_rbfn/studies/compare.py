@@ -22,12 +22,14 @@ import json
 import math
 import os
 import time
+import warnings
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
 import matplotlib.pyplot as plt
 import numpy as np
 
+from ..loop_design import LoopMarginWarning
 from ..scenario import PAPER_CASES
 from ..simulate import SimulationResult
 from ..viz.plots import save_figure
@@ -93,7 +95,15 @@ def case_entry(result: SimulationResult, tuning="hand") -> dict:
         "max_loop_closure_error_m": m["max_loop_closure_error_m"],
         "adapted_final": adapted_final(result),
         "wall_time_s": m["wall_time_s"],
+        # a sampled loop's margins per joint (none for a continuous controller)
+        **({"loop_margins": result.loop_margins} if result.loop_margins is not None else {}),
     }
+
+
+def _warn_low_margin(name: str, result: SimulationResult) -> None:
+    line = (result.loop_margins or {}).get("warning")
+    if line:
+        warnings.warn(line, LoopMarginWarning, stacklevel=2)
 
 
 def tuning_of(name: str) -> str:
@@ -255,7 +265,10 @@ def compare(
         + (f" under the {profile} profile" if profile else "") + f", {jobs} jobs")
     start = time.perf_counter()
     failures = {}
-    results = run_cases(scenarios, jobs=jobs, log=log, failures=failures)
+    # a sampled loop's low margins: warned by the run itself in this process, from the
+    # results of worker processes (which leave it to this one)
+    results = run_cases(scenarios, jobs=jobs, log=log, failures=failures,
+                        on_result=_warn_low_margin if jobs > 1 else None)
     summary = comparison(results, failures, tuning)
     summary["plant"] = plant
     summary["profile"] = profile or ""

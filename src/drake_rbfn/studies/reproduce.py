@@ -17,12 +17,14 @@ from __future__ import annotations
 import json
 import os
 import time
+import warnings
 from collections.abc import Callable
 from concurrent.futures import Executor, ProcessPoolExecutor, as_completed
 from pathlib import Path
 
 import pydrake
 
+from ..loop_design import LoopMarginWarning
 from ..mechanisms.mechanism import load_mechanism
 from ..scenario import PAPER_CASES, load_scenario, scenario_from_yaml, scenario_to_yaml
 from ..simulate import SimulationResult, simulate
@@ -101,7 +103,9 @@ def shorten(scenario, duration_s: float) -> None:
 
 
 def _run_case(scenario_yaml: str) -> SimulationResult:
-    return simulate(scenario_from_yaml(scenario_yaml))
+    with warnings.catch_warnings():  # in a worker: the parent warns from the result's record
+        warnings.simplefilter("ignore", LoopMarginWarning)
+        return simulate(scenario_from_yaml(scenario_yaml))
 
 
 def expected_cost(scenario) -> float:
