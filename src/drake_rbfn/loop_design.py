@@ -23,7 +23,8 @@ T, evaluated exactly on ``z = exp(j w T)`` up to Nyquist (w = pi / T):
   ``NominalDynamics``, ``SlotineLiController``, ``RbfnBank``), with ê, v̂ the estimated
   position and velocity errors and ``r̂ = v̂ + Lambda ê``:
 
-  - computed torque: ``u = Ma^ (vdot_d - Kv v̂ - Kp ê) + ...``, so ``u = -m (Kp ê + Kv v̂)``;
+  - computed torque: ``u = Ma^ (vdot_d - Kv v̂ - Kp ê) + ...``, so ``u = -m (Kp ê + Kv v̂)``
+    (m the model's inertia, taken equal to the plant's: the design knows the nominal model);
   - the sliding controllers: ``u = Ma^ (vdot_d - Lambda v̂) - K r̂ + y + ...``, so
     ``u = -(K r̂ + m Lambda v̂) - g T/(z - 1) r̂`` (+ the network's slope, below). The
     model term's ``m Lambda v̂`` is part of the loop (``K (s V + Lambda)`` alone misses it):
@@ -51,7 +52,7 @@ The loop gain is ``L(z) = k(z)^T E_y(z) z^-d G(z) / (1 + k(z)^T E_u(z))`` with
 responses to the measurements and to the command, G the plant's (q, v). The closed loop's
 poles are those of the whole state-space loop (:func:`closed_loop_matrix`); the margins:
 
-* crossovers: every frequency in (0, pi/T] where |L| = 1 (a log grid, then bisection to
+* crossovers: every frequency in (0, pi/T] where |L| = 1 (a log grid, then regula falsi to
   1e-12 relative); the phase margin is the smallest ``180 deg + arg L`` over them (wrapped to
   (-180, 180]);
 * the gain margin: the smallest ``-20 log10 |L|`` over the phase crossings (arg L = 180 deg,
@@ -263,7 +264,7 @@ class _Blocks:
     G: np.ndarray  # (N, 2, 1) the plant's (q, v) response on it
     E: np.ndarray  # (N, 2, 3) the estimator's
 
-    def responses(self, loop: JointLoop, z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def responses(self, z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         return self.plant.response(z), self.estimator.response(z)
 
 
@@ -287,7 +288,7 @@ def loop_gain(loop: JointLoop, gains: JointGains, inertia_kgm2: float, z, *,
     T = loop.period_s
     c_e, c_v, lam, g = gains.law(inertia_kgm2)
     if responses is None:
-        responses = _blocks(loop, float(inertia_kgm2)).responses(loop, z)
+        responses = _blocks(loop, float(inertia_kgm2)).responses(z)
     G, E = responses  # (N, 2, 1), (N, 2, 3)
     integral = g * T / (z - 1.0)
     k = np.stack([c_e + integral * lam, c_v + integral], axis=-1)  # (N, 2)
