@@ -17,12 +17,14 @@ from __future__ import annotations
 import json
 import os
 import time
+import warnings
 from collections.abc import Callable
 from concurrent.futures import Executor, ProcessPoolExecutor, as_completed
 from pathlib import Path
 
 import pydrake
 
+from ..loop_design import LoopMarginWarning
 from ..mechanisms.mechanism import load_mechanism
 from ..scenario import (  # shorten: re-exported, it lived here
     PAPER_CASES,
@@ -99,7 +101,9 @@ def load_cases(names, *, plant: str, duration_s: float | None = None,
 
 
 def _run_case(scenario_yaml: str) -> SimulationResult:
-    return simulate(scenario_from_yaml(scenario_yaml))
+    with warnings.catch_warnings():  # in a worker: the parent warns from the result's record
+        warnings.simplefilter("ignore", LoopMarginWarning)
+        return simulate(scenario_from_yaml(scenario_yaml))
 
 
 def expected_cost(scenario) -> float:
