@@ -1139,6 +1139,9 @@ def test_the_compiled_law_is_the_numpy_law(law, tune, bias, bounds, rng):
         want = bank._law_numpy(terms, r)
         np.testing.assert_allclose(bank._law(terms, r), want, rtol=0,
                                    atol=1e-13 * np.abs(want).max())
+        # the output of the state as the block evaluates it (continuous mode: put onto the
+        # projection's bounds first, RbfnBank._onto_bounds)
+        W, c, sigma = bank.unpack(terms[0])
         x_in = np.stack([e, edot], axis=-1)
         R = activations(x_in, c, sigma)
         y = output(W[:, : bank.num_units], R) + (W[:, -1] if bias else 0.0)
