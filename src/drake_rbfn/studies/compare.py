@@ -179,6 +179,38 @@ def comparison_table(summary: dict) -> str:
     return "\n".join(lines) + "\n"
 
 
+def tuned_table(summary: dict) -> str:
+    """The tuned cases whose study ran on several conditions or was judged on held-out points:
+    the study's objective beside the held-out aggregate (the winner's and the base's own
+    gains), from each study's ``tuning.json``; "" when there are none. Errors in mm."""
+    lines = []
+    for name, c in summary["cases"].items():
+        how = c.get("tuning")
+        if not isinstance(how, dict) or not ({"conditions", "held_out"} & set(how)):
+            continue
+        metres = how["metric"].split(".")[0].endswith("_m")
+
+        def text(v, metres=metres) -> str:
+            return "-" if v is None else f"{(1e3 if metres else 1.0) * v:.4g}"
+
+        over = (f"{how['aggregate']['kind']} over {len(how['conditions'])} conditions"
+                if "conditions" in how else "the base")
+        held = how.get("held_out", {}).get("aggregate", {})
+        lines.append(
+            f"| {name} | {how['study']} | {how['trials']} | {how['metric']} "
+            f"| {text(how['value'])} ({over}) | {text(held.get('tuned'))} "
+            f"| {text(held.get('hand'))} | {held.get('kind', '-')} over "
+            f"{held.get('points', 0)} | {how.get('folder', '')}/held_out.md |")
+    if not lines:
+        return ""
+    return ("\nTuned cases: the study's objective (over the conditions it was tuned on) beside "
+            "its held-out aggregate, in the study's own runs (errors in mm); the per-point "
+            "table is in the study's folder.\n\n"
+            "| case | study | trials | metric | tuned objective | held out, tuned "
+            "| held out, hand | held-out aggregate | per point |\n"
+            "|---|---|---:|---|---:|---:|---:|---|---|\n" + "\n".join(lines) + "\n")
+
+
 def comparison_figures(results: dict[str, SimulationResult], out_dir: Path) -> list[Path]:
     """Each path's error norm over time of every controller, and the RMS per controller."""
     written = []
@@ -245,6 +277,7 @@ def compare(
     for folder in tuned:  # a tune's winner beside the paper's and the hand-tuned cases
         folder = Path(folder)
         record = json.loads((folder / TUNING_FILE).read_text())
+        record["folder"] = str(folder)
         s = load_cases([folder / BEST_FILE], plant=plant, duration_s=duration_s,
                        profile=profile)[folder / BEST_FILE]
         s.name = f"{record['study']}_tuned"
@@ -270,6 +303,7 @@ def compare(
         "(after the actuators' limits); saturated: the share of samples at which a joint's "
         "command exceeded its limit.\n\n"
         + comparison_table(summary)
+        + tuned_table(summary)
         + "".join(f"\nFAILED {name}: {why}\n" for name, why in failures.items())
     )
     if figures and results:

@@ -59,6 +59,7 @@ Optuna is an optional dependency (``pip install 'drake_rbfn[tune]'``).
 import concurrent.futures as cf
 import copy
 import csv
+import dataclasses
 import fcntl
 import hashlib
 import json
@@ -85,6 +86,18 @@ from ..scenario import (
     validate_scenario,
 )
 from .reproduce import shorten
+from .robust import (
+    TuneAggregate,
+    TunePoint,
+    aggregate,
+    check_aggregate,
+    check_distinct,
+    content,
+    describe,
+    finite,
+    point_scenario,
+    point_text,
+)
 from .sweep.execute import _execute, _init_worker, _terminate
 from .sweep.spec import DERIVED_METRIC, DivergenceConfig, _field_types
 from .sweep.table import _cell, _flatten, metric_columns
@@ -93,6 +106,9 @@ STUDY_FILE = "study.db"
 TRIALS_FILE = "trials.csv"
 BEST_FILE = "best.yaml"
 TUNING_FILE = "tuning.json"  # the study's name, its trial count and its best trial (compare)
+CONDITIONS_FILE = "conditions.csv"  # a robust study's runs: one row per trial and condition
+HELD_OUT_FILE = "held_out.csv"  # the held-out runs: one row per point and gains
+HELD_OUT_MARKDOWN = "held_out.md"  # their table
 SUMMARY_FILE = "summary.md"
 FIGURES_DIR = "figures"
 STALE = "stale"
@@ -156,6 +172,16 @@ class TuneSpec:
     # the five-bar's runs take at most ~1.4 idle and ~4x that under load, a stiff adaptation
     # (Slotine-Li at 1e4 / J on the circle) far more (simulate.StallGuard)
     max_wall_s_per_sim_s: float = 60.0
+    # s, every trial's simulated time (shortened as by --duration, which replaces it); 0: the
+    # base's duration_s
+    duration_s: float = 0.0
+    # a robust study (studies/robust.py): every trial runs on each of these points, its
+    # objective aggregated over them and its constraint held on each; empty: the base alone
+    conditions: list[TunePoint] = field(default_factory=list)
+    aggregate: TuneAggregate = field(default_factory=TuneAggregate)  # over the conditions
+    # points judged after the study (the winner and the base's own gains on each), distinct
+    # from every condition; empty: none
+    held_out: list[TunePoint] = field(default_factory=list)
 
 
 def tuning_dir() -> Path:
@@ -247,15 +273,31 @@ class TuneSetup:
 
     spec: TuneSpec
     base: Scenario  # every trial's scenario before its parameters are set
-    base_yaml: str
+    base_yaml: str  # the base as YAML (the fingerprint's); "" for a point (its content)
     coordinates: tuple[str, ...]  # the task's translation and orientation coordinates
     num_joints: int
     torque_bound_Nm: list[float]  # per joint; empty: none (or the actuators' limits)
     actuator_limits: bool  # the constraint is the actuators' limits (a profile applies)
+    label: str = ""  # a condition's or held-out point's label; "" the study's base
+    content: str = ""  # a point's: its scenario without name and profile (robust.content)
+    # a robust study's conditions and the held-out points, each a setup of its own (its base
+    # the point's scenario, its constraint under the point's profile)
+    conditions: list["TuneSetup"] = field(default_factory=list)
+    held_out: list["TuneSetup"] = field(default_factory=list)
 
     @property
     def metric_columns(self) -> list[str]:
         return metric_columns(self.coordinates)
+
+    @property
+    def robust(self) -> bool:
+        """The trials run on several conditions (the spec names ``conditions``)."""
+        return bool(self.conditions)
+
+    @property
+    def runs(self) -> list["TuneSetup"]:
+        """What each trial runs on: the conditions, or the base alone."""
+        return self.conditions or [self]
 
     def trial_scenario(self, params: dict, name: str) -> Scenario:
         """The base with ``params`` (path -> value) set, not validated (the worker does)."""
@@ -297,11 +339,16 @@ class TuneSetup:
         the space, the objective, the constraints and the divergence bound (not the budget or
         the sampler's settings)."""
         s = self.spec
-        text = json.dumps({
+        settings = {
             "base": self.base_yaml, "parameters": [asdict(p) for p in s.parameters],
             "objective": asdict(s.objective), "constraints": asdict(s.constraints),
             "divergence": asdict(s.divergence), "stall": s.max_wall_s_per_sim_s,
-        }, sort_keys=True)
+        }
+        if self.robust:  # a single-condition study's fingerprint is what it always was
+            settings["conditions"] = [[c.label, c.content, c.actuator_limits]
+                                      for c in self.conditions]
+            settings["aggregate"] = asdict(s.aggregate)
+        text = json.dumps(settings, sort_keys=True)
         return hashlib.sha256(text.encode()).hexdigest()[:16]
 
 
@@ -326,8 +373,14 @@ def prepare(spec: TuneSpec, *, duration_s: float | None = None,
     if s.objective.direction not in ("minimize", "maximize"):
         raise ValueError(f"objective.direction = {s.objective.direction!r}: expected "
                          "'minimize' or 'maximize'")
+    if not (isinstance(s.duration_s, float | int) and s.duration_s >= 0):
+        raise ValueError(f"duration_s = {s.duration_s!r}: expected a value >= 0 s (0: the "
+                         "base's)")
+    check_aggregate(s.aggregate)
     if profile is not None:
         s.profile = profile
+    if duration_s is None and s.duration_s > 0:
+        duration_s = float(s.duration_s)
     base = load_scenario(s.base, profile=s.profile or None)
     base.metric_window_start_s = s.metric_window_start_s
     if duration_s is not None:
@@ -362,10 +415,57 @@ def prepare(spec: TuneSpec, *, duration_s: float | None = None,
         for value in (p.low, p.high):
             trial = setup.trial_scenario({p.path: value}, base.name)
             try:
-                validate_scenario(trial)
+                validate_scenario(trial, description)
             except ValueError as error:
                 raise ValueError(f"parameter {p.path} = {value!r} (a bound): {error}") from None
+    if s.conditions or s.held_out:
+        setup.conditions = _points(setup, s.conditions, "conditions", duration_s, description)
+        setup.held_out = _points(setup, s.held_out, "held_out", duration_s, description)
+        runs = setup.conditions or [dataclasses.replace(setup, label="the study's base",
+                                                        content=content(base))]
+        check_distinct([(c.label, c.content) for c in runs],
+                       [(h.label, h.content) for h in setup.held_out])
     return setup
+
+
+def _points(setup: TuneSetup, points: list[TunePoint], kind: str, duration_s: float | None,
+            description) -> list[TuneSetup]:
+    """Each point's setup: its scenario as the base, validated, and with every parameter at
+    its low and then at its high bound; its constraint under its own profile."""
+    s = setup.spec
+    raw = load_scenario(s.base)
+    profiles: dict = {}
+    out = []
+    for i, point in enumerate(points):
+        where = f"{kind}[{i}] {point.label!r}"
+        scenario = point_scenario(
+            raw, point, where, study_profile=s.profile, window_start_s=s.metric_window_start_s,
+            duration_s=duration_s, tuned_paths=[p.path for p in s.parameters],
+            profiles=profiles)
+        if scenario.mechanism != setup.base.mechanism:
+            raise ValueError(f"{where}: mechanism {scenario.mechanism!r}: expected the base's "
+                             f"{setup.base.mechanism!r}")
+        try:
+            validate_scenario(scenario, description)
+        except ValueError as error:
+            raise ValueError(f"{where}: {error}") from None
+        limits = bool(scenario.profile) and s.constraints.actuator_limits_under_profile
+        bound = [float(b) for b in s.constraints.peak_applied_torque_Nm]  # checked in prepare
+        bound = bound * setup.num_joints if len(bound) == 1 else bound
+        one = dataclasses.replace(
+            setup, base=scenario, base_yaml="", content=content(scenario), label=point.label,
+            torque_bound_Nm=[] if limits else bound, actuator_limits=limits, conditions=[],
+            held_out=[])
+        for end in ("low", "high"):  # the bounds together (each alone: on the study's base)
+            trial = one.trial_scenario({p.path: getattr(p, end) for p in s.parameters},
+                                       scenario.name)
+            try:
+                validate_scenario(trial, description)
+            except ValueError as error:
+                raise ValueError(f"{where} with every parameter at its {end} bound: "
+                                 f"{error}") from None
+        out.append(one)
+    return out
 
 
 def _check_parameter(p: TuneParameter, base: Scenario) -> None:
@@ -458,7 +558,10 @@ def _requeue_running(study, log) -> int:
     running = [t for t in trials if t.state == optuna.trial.TrialState.RUNNING]
     for t in running:
         if t.number not in retried:  # enqueued first: a kill in between enqueues nothing twice
-            study.enqueue_trial(t.params, user_attrs={"retry_of": t.number})
+            attrs = {"retry_of": t.number}
+            if t.user_attrs.get("conditions"):  # a robust trial's finished conditions: kept
+                attrs["conditions"] = t.user_attrs["conditions"]
+            study.enqueue_trial(t.params, user_attrs=attrs)
         study.tell(t.number, state=optuna.trial.TrialState.FAIL)
     if running:
         log(f"{len(running)} trial(s) were running when the tune stopped: marked failed "
@@ -481,13 +584,12 @@ class _Lock:
         self.file.close()
 
 
-def _task(setup: TuneSetup, trial) -> dict:
-    """The trial as a task of the sweep's ``run_one``: its whole scenario as YAML text."""
-    name = f"{setup.spec.name}-{trial.number}"
+def _run_task(setup: TuneSetup, params: dict, run_id: str, name: str) -> dict:
+    """A task of the sweep's ``run_one``: ``setup``'s base with ``params``, as YAML text."""
     spec = setup.spec
     return {
-        "run_id": str(trial.number),
-        "base_yaml": scenario_to_yaml(setup.trial_scenario(trial.params, name)),
+        "run_id": run_id,
+        "base_yaml": scenario_to_yaml(setup.trial_scenario(params, name)),
         "settings": {},
         "name": name,
         "max_ee_error_m": spec.divergence.max_ee_error_m,
@@ -496,10 +598,19 @@ def _task(setup: TuneSetup, trial) -> dict:
     }
 
 
-def _tell(study, trial, outcome: dict, setup: TuneSetup):
-    """Record the outcome of ``run_one`` on ``trial`` and tell the study; the frozen trial."""
-    optuna = _optuna()
-    state = optuna.trial.TrialState
+def _tasks(setup: TuneSetup, trial, done: dict) -> list[dict]:
+    """The trial's runs not yet ``done`` (label -> record): one, or one per condition
+    (run ids ``N`` and ``N/k``)."""
+    name = f"{setup.spec.name}-{trial.number}"
+    if not setup.robust:
+        return [_run_task(setup, trial.params, str(trial.number), name)]
+    return [_run_task(c, trial.params, f"{trial.number}/{k}", f"{name}-{k}")
+            for k, c in enumerate(setup.conditions) if c.label not in done]
+
+
+def _record(setup: TuneSetup, outcome: dict) -> tuple[dict, float | None]:
+    """``(attrs, value)``: a run's outcome as the user attributes of a trial, and its
+    objective (None unless the run finished with a finite one)."""
     status = outcome["status"]
     metrics = {k: v for k, v in _flatten(outcome["metrics"]).items()
                if k in setup.metric_columns}
@@ -515,13 +626,60 @@ def _tell(study, trial, outcome: dict, setup: TuneSetup):
         attrs.update(constraint=constraint, infeasible_reason=reason)
     else:
         attrs.update(infeasible_reason=f"{status}: {error}")
+    return attrs, (value if status == "ok" else None)
+
+
+def _tell(study, trial, outcome: dict, setup: TuneSetup):
+    """Record the outcome of ``run_one`` on ``trial`` and tell the study; the frozen trial."""
+    attrs, value = _record(setup, outcome)
     for key, v in attrs.items():
         trial.set_user_attr(key, v)
-    if status == "ok":
+    return _told(study, trial, attrs, value)
+
+
+def _told(study, trial, attrs: dict, value: float | None):
+    optuna = _optuna()
+    if attrs["status"] == "ok":
         if hasattr(trial, "set_constraint"):  # Optuna >= 5; before, the sampler's function
             trial.set_constraint("torque", attrs["constraint"])
         return study.tell(trial, value)
-    return study.tell(trial, state=state.PRUNED)  # FAIL: the stale ones only
+    return study.tell(trial, state=optuna.trial.TrialState.PRUNED)  # FAIL: the stale only
+
+
+def _condition_record(condition: TuneSetup, outcome: dict) -> dict:
+    """A condition's outcome as stored in the trial's ``conditions`` attribute."""
+    attrs, value = _record(condition, outcome)
+    return {"objective": value, **attrs}
+
+
+def _tell_robust(study, trial, records: dict, setup: TuneSetup):
+    """Tell a robust trial from its conditions' records (label -> :func:`_condition_record`):
+    the aggregate of their objectives and the largest of their constraints when every one
+    finished, else pruned with the first failed condition's reason and label."""
+    ordered = [(c.label, records[c.label]) for c in setup.conditions]
+    failed = [(label, r) for label, r in ordered if r["status"] != "ok"]
+    walls = [r.get("run_wall_time_s") or 0.0 for _, r in ordered]
+    reached = [r["t_reached_s"] for _, r in ordered if r.get("t_reached_s") is not None]
+    attrs = {"run_wall_time_s": float(sum(walls)), "t_reached_s": min(reached, default=None)}
+    value = None
+    if failed:
+        label, first = failed[0]
+        others = ", ".join(f"{r['status']} on {lb!r}" for lb, r in failed[1:])
+        more = f" (also {others})" if others else ""
+        attrs.update(status=first["status"], error=first["error"],
+                     infeasible_reason=f"{first['status']} on {label!r}: {first['error']}"
+                     + more)
+    else:
+        spec = setup.spec
+        value = aggregate([r["objective"] for _, r in ordered], spec.aggregate,
+                          spec.objective.direction)
+        label, worst = max(ordered, key=lambda item: item[1]["constraint"])
+        attrs.update(status="ok", error="", constraint=float(worst["constraint"]),
+                     infeasible_reason=(f"on {label!r}: {worst['infeasible_reason']}"
+                                        if worst["constraint"] > 0 else ""))
+    for key, v in attrs.items():
+        trial.set_user_attr(key, v)
+    return _told(study, trial, attrs, value)
 
 
 def _feasible(trial) -> bool:
@@ -550,6 +708,7 @@ class TuneResult:
     lost: list = field(default_factory=list)  # (trial number, worker error): asked again
     wall_time_s: float = 0.0  # s, this call
     files: list = field(default_factory=list)
+    held_out: dict | None = None  # the held-out report (held_out_report), once judged
 
 
 def tune(
@@ -617,38 +776,54 @@ def tune(
         elif stored != setup.fingerprint():
             raise ValueError(
                 f"the study {spec.name!r} in {url} was made with other settings (base scenario, "
-                "--duration, --profile, parameters, objective or constraints): use another "
-                "--out or --storage, or the same settings")
+                "--duration, --profile, parameters, objective, constraints, conditions or "
+                "aggregate): use another --out or --storage, or the same settings")
         _requeue_running(study, log)
         counted = sum(_counted(t) for t in study.get_trials(deepcopy=False))
         todo = max(0, spec.trials - counted)
         log(f"tune {spec.name}: {spec.trials} trials, {counted} done, {todo} to run "
             f"(batches of {spec.batch_size})")
-        if executor is None and workers > 1 and todo > 0:
+        if executor is None and workers > 1 and (todo > 0 or setup.held_out):
             executor = own = cf.ProcessPoolExecutor(
                 max_workers=workers, initializer=_init_worker, initargs=(os.getpid(),))
         distributions = _distributions(spec)
         ran = 0
         lost: list = []
-        in_flight: dict = {}
+        in_flight: dict = {}  # trial number -> trial
+        records: dict = {}  # a robust trial's number -> its conditions' records so far
         try:
             while counted < spec.trials and not lost:
                 # the rest of this batch: positions up to the next multiple of batch_size
                 size = min(spec.batch_size - counted % spec.batch_size, spec.trials - counted)
                 tasks = []
+                ready = []  # retries whose every condition finished before a kill
                 for k in range(size):
                     study.sampler = _sampler(spec, counted + k)
                     trial = study.ask(distributions)
-                    in_flight[str(trial.number)] = trial
-                    tasks.append(_task(setup, trial))
+                    in_flight[trial.number] = trial
+                    records[trial.number] = dict(trial.user_attrs.get("conditions", {}))
+                    todo_runs = _tasks(setup, trial, records[trial.number])
+                    tasks += todo_runs
+                    if not todo_runs:
+                        ready.append(trial.number)
                 outcomes = _execute(tasks, executor, len(tasks), lost)
                 try:
+                    for number in ready:
+                        counted, ran = _finish(study, in_flight.pop(number),
+                                               records.pop(number), setup, counted, ran, log)
                     for outcome in outcomes:
-                        trial = in_flight.pop(outcome["run_id"])
-                        frozen = _tell(study, trial, outcome, setup)
-                        counted += 1
-                        ran += 1
-                        log(_trial_line(frozen, counted, spec, study))
+                        number, _, k = outcome["run_id"].partition("/")
+                        number = int(number)
+                        trial = in_flight[number]
+                        if setup.robust:
+                            condition = setup.conditions[int(k)]
+                            records[number][condition.label] = _condition_record(condition,
+                                                                                 outcome)
+                            trial.set_user_attr("conditions", records[number])
+                            if len(records[number]) < len(setup.conditions):
+                                continue
+                        counted, ran = _finish(study, in_flight.pop(number), records.pop(number),
+                                               setup, counted, ran, log, outcome)
                 finally:
                     outcomes.close()
                 _write_trials(study, setup, out / TRIALS_FILE)
@@ -659,11 +834,22 @@ def tune(
         finally:
             if in_flight:  # interrupted or lost: asked again now, not on the next start
                 _requeue_running(study, log)
-        for number, error in lost:
-            log(f"trial #{number} got no outcome (worker failure: {error}); it is asked again "
-                "on the next start")
+        for run_id, error in lost:
+            log(f"trial #{run_id.partition('/')[0]} got no outcome (a run's worker failed: "
+                f"{error}); it is asked again on the next start")
         result = TuneResult(setup, study, best_trial(study, spec.objective.direction), counted,
                             ran, lost)
+        if setup.held_out and counted >= spec.trials and not lost:
+            if result.best is None:
+                log("no feasible trial: the held-out points are not judged")
+            else:
+                try:
+                    result.held_out = judge_held_out(study, setup, result.best, executor, lost,
+                                                     log)
+                except KeyboardInterrupt:
+                    if own is not None:
+                        _terminate(own)
+                    raise
         result.files = write_outputs(result, out, figures=figures, log=log)
         result.wall_time_s = time.perf_counter() - start
         summary = summary_markdown(result)
@@ -676,12 +862,93 @@ def tune(
         lock.close()
 
 
-def _trial_line(frozen, counted: int, spec: TuneSpec, study) -> str:
+def judge_held_out(study, setup: TuneSetup, best, executor, lost: list,
+                   log: Callable[[str], None]) -> dict:
+    """Run the best trial's gains and the base's own (hand-tuned) gains on every held-out
+    point; each outcome is stored in the study's user attribute ``held_out`` as it finishes,
+    and what is stored for the same winner and points is not run again. The report
+    (:func:`held_out_report`)."""
+    points = [[h.label, h.content] for h in setup.held_out]
+    key = hashlib.sha256(json.dumps({"trial": best.number, "params": best.params,
+                                     "points": points}, sort_keys=True).encode()).hexdigest()
+    stored = study.user_attrs.get("held_out") or {}
+    runs = dict(stored.get("runs", {})) if stored.get("key") == key[:16] else {}
+    gains = {"tuned": best.params, "hand": {}}
+    tasks = [_run_task(h, params, f"{k}/{who}", f"{setup.spec.name}-held_out-{k}-{who}")
+             for k, h in enumerate(setup.held_out) for who, params in gains.items()
+             if f"{k}/{who}" not in runs]
+    total = 2 * len(setup.held_out)
+    log(f"held out: trial #{best.number}'s gains and the base's on {len(setup.held_out)} "
+        f"points, {total - len(tasks)} of {total} runs stored, {len(tasks)} to run")
+    scale, unit = _scale(setup.spec.objective.metric)
+    outcomes = _execute(tasks, executor, None, lost)
+    try:
+        for outcome in outcomes:
+            k, _, who = outcome["run_id"].partition("/")
+            point = setup.held_out[int(k)]
+            record = _condition_record(point, outcome)
+            runs[outcome["run_id"]] = record
+            study.set_user_attr("held_out", {"key": key[:16], "trial": best.number,
+                                             "runs": runs})
+            what = (f"{scale * record['objective']:.4g}{unit}" if record["status"] == "ok"
+                    else record["infeasible_reason"][:120])
+            log(f"[held out {len(runs)}/{total}] {point.label!r}, {who} gains: {what}, "
+                f"{outcome.get('run_wall_time_s') or 0.0:.1f} s")
+    finally:
+        outcomes.close()
+    return held_out_report(setup, best, runs)
+
+
+def held_out_report(setup: TuneSetup, best, runs: dict) -> dict:
+    """Per held-out point the tuned and the hand-tuned gains' status, objective, constraint
+    and the ratio tuned / hand, and the spec's aggregate over the points of each (None when a
+    run did not finish)."""
+    spec = setup.spec
+    points = []
+    for k, (h, point) in enumerate(zip(setup.held_out, spec.held_out, strict=True)):
+        entry = {"label": h.label, "point": point_text(point, spec.profile)}
+        for who in ("tuned", "hand"):
+            r = runs.get(f"{k}/{who}")
+            entry[who] = None if r is None else {
+                "status": r["status"], "objective": r["objective"],
+                "constraint": r.get("constraint"),
+                "feasible": r["status"] == "ok" and r.get("constraint", 0.0) <= 0,
+                "infeasible_reason": r["infeasible_reason"]}
+        t, b = entry["tuned"], entry["hand"]
+        entry["ratio_to_hand"] = (t["objective"] / b["objective"] if t and b and finite(
+            t["objective"]) and finite(b["objective"]) and b["objective"] != 0 else None)
+        points.append(entry)
+    summary = {"kind": spec.aggregate.kind, "q": spec.aggregate.q, "points": len(points),
+               "trial": best.number}
+    for who in ("tuned", "hand"):
+        values = [p[who]["objective"] for p in points if p[who] and finite(p[who]["objective"])]
+        summary[f"unfinished_{who}"] = len(points) - len(values)
+        summary[who] = (aggregate(values, spec.aggregate, spec.objective.direction)
+                        if values and len(values) == len(points) else None)
+    return {"aggregate": summary, "points": points}
+
+
+def _finish(study, trial, records: dict, setup: TuneSetup, counted: int, ran: int, log,
+            outcome: dict | None = None) -> tuple[int, int]:
+    """Tell a trial whose runs are all in; the counts after it."""
+    if setup.robust:
+        frozen = _tell_robust(study, trial, records, setup)
+    else:
+        frozen = _tell(study, trial, outcome, setup)
+    log(_trial_line(frozen, counted + 1, setup.spec, study, setup))
+    return counted + 1, ran + 1
+
+
+def _trial_line(frozen, counted: int, spec: TuneSpec, study, setup: TuneSetup) -> str:
     a = frozen.user_attrs
     metric = spec.objective.metric
     scale, unit = _scale(metric)
     if a["status"] == "ok":
         what = f"{metric} {scale * frozen.value:.4g}{unit}"
+        if setup.robust:
+            each = ", ".join(f"{c.label} {scale * a['conditions'][c.label]['objective']:.4g}"
+                             for c in setup.conditions)
+            what = f"{spec.aggregate.kind} {what} ({each})"
         what += "" if a["constraint"] <= 0 else f", infeasible ({a['infeasible_reason']})"
     else:
         what = a["infeasible_reason"][:160]
@@ -701,7 +968,9 @@ def trial_rows(study, setup: TuneSetup) -> tuple[list[str], list[dict]]:
     """``(columns, rows)``: one row per finished trial (stale ones too), by number."""
     spec = setup.spec
     params = [p.path for p in spec.parameters]
-    metrics = setup.metric_columns
+    # a robust study: each condition's objective and constraint (its metrics: conditions.csv)
+    metrics = [f"{what}[{c.label}]" for what in ("objective", "constraint")
+               for c in setup.conditions] or setup.metric_columns
     columns = ["number", "state", "status", "feasible", "objective", "constraint",
                "infeasible_reason", *params, *metrics, "t_reached_s", "run_wall_time_s",
                "retry_of", "error"]
@@ -717,6 +986,9 @@ def trial_rows(study, setup: TuneSetup) -> tuple[list[str], list[dict]]:
                "constraint": a.get("constraint"), **t.params, **a.get("metrics", {}),
                **{k: a.get(k) for k in ("t_reached_s", "run_wall_time_s", "retry_of", "error")},
                "infeasible_reason": a.get("infeasible_reason", "")}
+        for label, r in a.get("conditions", {}).items():
+            row[f"objective[{label}]"] = r.get("objective")
+            row[f"constraint[{label}]"] = r.get("constraint")
         if "status" not in a:
             again = retried.get(t.number)
             row["infeasible_reason"] = ("running when the tune stopped; asked again"
@@ -725,8 +997,25 @@ def trial_rows(study, setup: TuneSetup) -> tuple[list[str], list[dict]]:
     return columns, rows
 
 
-def _write_trials(study, setup: TuneSetup, path: Path) -> None:
-    columns, rows = trial_rows(study, setup)
+def condition_rows(study, setup: TuneSetup) -> tuple[list[str], list[dict]]:
+    """``(columns, rows)``: a robust study's runs, one row per trial (stale ones too: the
+    conditions they finished) and condition, with every metric."""
+    columns = ["number", "condition", "status", "feasible", "objective", "constraint",
+               "infeasible_reason", *setup.metric_columns, "t_reached_s", "run_wall_time_s",
+               "error"]
+    rows = []
+    for t in study.get_trials(deepcopy=False):
+        records = t.user_attrs.get("conditions", {})
+        for c in setup.conditions:
+            r = records.get(c.label)
+            if r is None:
+                continue
+            rows.append({"number": t.number, "condition": c.label, **r, **r["metrics"],
+                         "feasible": r["status"] == "ok" and r.get("constraint", 0.0) <= 0})
+    return columns, rows
+
+
+def _write_csv(path: Path, columns: list[str], rows: list[dict]) -> None:
     tmp = path.with_name(path.name + ".tmp")
     with open(tmp, "w", newline="") as f:
         writer = csv.DictWriter(f, fieldnames=columns, restval="")
@@ -735,44 +1024,132 @@ def _write_trials(study, setup: TuneSetup, path: Path) -> None:
     os.replace(tmp, path)
 
 
+def _write_trials(study, setup: TuneSetup, path: Path) -> None:
+    _write_csv(path, *trial_rows(study, setup))
+    if setup.robust:
+        _write_csv(path.with_name(CONDITIONS_FILE), *condition_rows(study, setup))
+
+
 def best_scenario(result: TuneResult) -> Scenario | None:
-    """The best trial's scenario (as it ran), named ``<spec>_best``."""
+    """The best trial's scenario (as it ran; a robust study's: on its first condition), named
+    ``<spec>_best``."""
     if result.best is None:
         return None
-    return result.setup.trial_scenario(result.best.params, f"{result.setup.spec.name}_best")
+    return result.setup.runs[0].trial_scenario(result.best.params,
+                                               f"{result.setup.spec.name}_best")
 
 
 def write_outputs(result: TuneResult, out: Path, *, figures: bool = True,
                   log: Callable[[str], None] = print) -> list[Path]:
     """``trials.csv``, ``best.yaml`` (when a trial is feasible) and ``figures/``."""
     study, setup = result.study, result.setup
+    spec = setup.spec
     _write_trials(study, setup, out / TRIALS_FILE)
-    files = [out / TRIALS_FILE]
+    files = [out / TRIALS_FILE] + ([out / CONDITIONS_FILE] if setup.robust else [])
     scenario = best_scenario(result)
     if scenario is not None:
         validate_scenario(scenario)
         best = result.best
-        scale, unit = _scale(setup.spec.objective.metric)
+        scale, unit = _scale(spec.objective.metric)
+        value, where = best.value, ""
+        if setup.robust:
+            first = setup.conditions[0].label
+            value = best.user_attrs["conditions"][first]["objective"]
+            where = (f" on the condition {first!r} (the study's objective, "
+                     f"{describe(spec.aggregate, spec.objective.metric, len(setup.conditions))}"
+                     f": {scale * best.value:.6g}{unit})")
         header = (
-            f"# The best feasible trial of tune {setup.spec.name}: trial #{best.number}, "
-            f"{setup.spec.objective.metric} = {scale * best.value:.6g}{unit} over "
-            f"[{scenario.metric_window_start_s:g} s, {scenario.duration_s:g} s].\n"
+            f"# The best feasible trial of tune {spec.name}: trial #{best.number}, "
+            f"{spec.objective.metric} = {scale * value:.6g}{unit} over "
+            f"[{scenario.metric_window_start_s:g} s, {scenario.duration_s:g} s]{where}.\n"
             + "".join(f"#   {k} = {v!r}\n" for k, v in best.params.items())
             + f"# Runs as it was evaluated: drake-rbfn simulate {out / BEST_FILE}\n")
         (out / BEST_FILE).write_text(header + scenario_to_yaml(scenario))
         files.append(out / BEST_FILE)
         counted = [t for t in study.trials if t.state.name in ("COMPLETE", "PRUNED")]
-        record = {"study": setup.spec.name, "base": setup.spec.base, "trials": len(counted),
-                  "best_trial": best.number, "metric": setup.spec.objective.metric,
+        record = {"study": spec.name, "base": spec.base, "trials": len(counted),
+                  "best_trial": best.number, "metric": spec.objective.metric,
                   "value": best.value, "params": best.params,
                   "profile": scenario.profile}
+        if setup.robust:
+            record["aggregate"] = asdict(spec.aggregate)
+            record["conditions"] = {c.label: best.user_attrs["conditions"][c.label]["objective"]
+                                    for c in setup.conditions}
+        if result.held_out is not None:
+            record["held_out"] = result.held_out
         (out / TUNING_FILE).write_text(json.dumps(record, indent=2) + "\n")
         files.append(out / TUNING_FILE)
     else:
         log(f"no feasible trial: {BEST_FILE} not written")
+    if result.held_out is not None:
+        files += write_held_out(result, out)
     if figures:
         files += draw_figures(study, setup, out / FIGURES_DIR, log=log)
     return files
+
+
+def write_held_out(result: TuneResult, out: Path) -> list[Path]:
+    """``held_out.csv`` (one row per point and gains, every metric, from the study's
+    storage) and ``held_out.md`` (the table of :func:`held_out_markdown`)."""
+    setup = result.setup
+    runs = (result.study.user_attrs.get("held_out") or {}).get("runs", {})
+    columns = ["point", "label", "gains", "status", "feasible", "objective", "constraint",
+               "infeasible_reason", *setup.metric_columns, "t_reached_s", "run_wall_time_s",
+               "error"]
+    rows = []
+    for k, h in enumerate(setup.held_out):
+        for who in ("tuned", "hand"):
+            r = runs.get(f"{k}/{who}")
+            if r is not None:
+                rows.append({"point": k, "label": h.label, "gains": who, **r, **r["metrics"],
+                             "feasible": r["status"] == "ok" and r.get("constraint", 0.0) <= 0})
+    _write_csv(out / HELD_OUT_FILE, columns, rows)
+    (out / HELD_OUT_MARKDOWN).write_text(
+        f"# tune {setup.spec.name}: the held-out points\n\n" + held_out_markdown(result))
+    return [out / HELD_OUT_FILE, out / HELD_OUT_MARKDOWN]
+
+
+def held_out_markdown(result: TuneResult) -> str:
+    """The held-out table: per point the winner's and the base's (hand-tuned) objective and
+    their ratio, then the aggregate of each beside the study's tuned objective."""
+    setup, report = result.setup, result.held_out
+    spec = setup.spec
+    metric = spec.objective.metric
+    scale, unit = _scale(metric)
+    unit = unit.strip()
+
+    def cell(r) -> str:
+        if r is None:
+            return "not run"
+        if r["status"] != "ok":
+            return r["status"]
+        return f"{scale * r['objective']:.4g}" + ("" if r["feasible"] else " (infeasible)")
+
+    lines = [f"Trial #{report['aggregate']['trial']}'s gains (tuned) and the base's own "
+             f"(hand) on each held-out point; {metric}" + (f" [{unit}]" if unit else "")
+             + "; infeasible: the constraint does not hold there.", "",
+             "| point | profile; overrides | tuned | hand | tuned / hand |",
+             "|---|---|---:|---:|---:|"]
+    for p in report["points"]:
+        ratio = "-" if p["ratio_to_hand"] is None else f"{p['ratio_to_hand']:.3g}"
+        lines.append(f"| {p['label']} | {p['point']} | {cell(p['tuned'])} | {cell(p['hand'])} "
+                     f"| {ratio} |")
+    a = report["aggregate"]
+    what = describe(spec.aggregate, metric, a["points"]).replace("conditions", "points")
+
+    def value(who: str) -> str:
+        v = a[who]
+        if v is None:
+            return f"none ({a[f'unfinished_{who}']} of {a['points']} did not finish)"
+        return f"{scale * v:.4g}{' ' + unit if unit else ''}"
+
+    tuned_on = (describe(spec.aggregate, metric, len(setup.conditions)) if setup.robust
+                else metric)
+    best = result.best
+    lines += ["", f"Held out, {what}: tuned {value('tuned')}, hand {value('hand')}; the "
+              f"study's objective ({tuned_on}): {scale * best.value:.4g}"
+              f"{' ' + unit if unit else ''}.", ""]
+    return "\n".join(lines)
 
 
 def draw_figures(study, setup: TuneSetup, folder: Path, *,
@@ -798,7 +1175,8 @@ def draw_figures(study, setup: TuneSetup, folder: Path, *,
         try:
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore")
-                axes = draw(study, target_name=metric)
+                axes = draw(study, target_name=(f"{setup.spec.aggregate.kind} of {metric}"
+                                                if setup.robust else metric))
             for ax in np.atleast_1d(axes).ravel():
                 if log_scale and name != "importances" and ax.has_data():
                     ax.set_yscale("log")
@@ -829,8 +1207,14 @@ def summary_markdown(result: TuneResult) -> str:
                       + ", ".join(f"{b:.4g}" for b in setup.torque_bound_Nm) + " N m")
     else:
         constraint = "none besides finishing the run"
+    objective = metric
+    if setup.robust:
+        objective = describe(spec.aggregate, metric, len(setup.conditions))
+        constraint = "on every condition, " + (
+            "no torque above the actuators' limits under a profile, else the peak torque bound"
+            if any(c.actuator_limits for c in setup.conditions) else constraint)
     lines = [
-        f"# tune {spec.name}: {metric} ({spec.objective.direction})", "",
+        f"# tune {spec.name}: {objective} ({spec.objective.direction})", "",
         f"Base {base.name}, {spec.trials} trials of {base.duration_s:g} s (metrics over "
         f"[{base.metric_window_start_s:g} s, {base.duration_s:g} s]), TPE seed {spec.seed}, "
         f"batches of {spec.batch_size}; constraint: {constraint}.", ""]
@@ -838,14 +1222,27 @@ def summary_markdown(result: TuneResult) -> str:
     if best is None:
         lines += ["No feasible trial.", ""]
     else:
-        lines += [f"Best: trial #{best.number}, {metric} = {scale * best.value:.4g}{unit}.", "",
-                  "| parameter | best | base | range |", "|---|---:|---:|---|"]
+        lines += [f"Best: trial #{best.number}, {objective} = {scale * best.value:.4g}{unit}.",
+                  "", "| parameter | best | base | range |", "|---|---:|---:|---|"]
         base_values = setup.base_values()
         for p in spec.parameters:
             value = best.params[p.path]
             lines.append(f"| {p.path} | {value:.4g} | {_text(base_values[p.path])} "
                          f"| [{p.low:g}, {p.high:g}]{' log' if p.log else ''} |")
         lines.append("")
+    if setup.robust:
+        lines += [f"Conditions (every trial runs on each){'' if best is None else '; the best'}:",
+                  "", "| condition | profile; overrides | best | constraint |",
+                  "|---|---|---:|---:|"]
+        for c, point in zip(setup.conditions, spec.conditions, strict=True):
+            r = best.user_attrs["conditions"][c.label] if best is not None else None
+            value = "-" if r is None else f"{scale * r['objective']:.4g}"
+            bound = "-" if r is None else f"{r['constraint']:.3g}"
+            lines.append(f"| {c.label} | {point_text(point, spec.profile)} | {value} "
+                         f"| {bound} |")
+        lines.append("")
+    if result.held_out is not None:
+        lines += ["## Held out", "", held_out_markdown(result)]
     _columns, rows = trial_rows(study, setup)
     counts = {"feasible": 0, "infeasible": 0, "diverged": 0, "stalled": 0, "failed": 0,
               STALE: 0}
