@@ -46,12 +46,20 @@ Each trial's outcome is stored with it (user attributes ``status``, ``metrics``,
   ``PRUNED``, with the reason: TPE ranks pruned trials below the feasible ones, so it learns to
   avoid them too (a ``FAIL`` trial it would ignore).
 
+A robust study (:mod:`.robust`) names ``conditions`` (each a profile and dotted overrides on
+the base) and an ``aggregate``: every trial runs on each condition (one task each, all of a
+batch's on the executors at once), its objective is the aggregate of theirs and its constraint
+the largest, and a condition that diverged, stalled or failed prunes the trial with its label;
+each condition's outcome is stored with the trial (``conditions``) as it finishes.
+``held_out`` points, distinct from every condition by content, are run after the study with
+the winner's gains and the base's own (``held_out.csv``, ``held_out.md``, ``tuning.json``).
+
 The study lives in SQLite at ``DIR/study.db`` (or any Optuna storage URL). Starting the same
 command again resumes it: a trial still ``RUNNING`` (its process was killed) is marked ``FAIL``
 without a ``status`` (stale, not counted; no other trial is ``FAIL``) and its parameters are
-enqueued again as a new trial (``retry_of``), so no finished trial is lost or repeated. The
-outputs (``trials.csv``, ``best.yaml``, ``figures/``, ``summary.md``) are written from the
-storage at the end.
+enqueued again as a new trial (``retry_of``, keeping the conditions the stale trial finished),
+so no finished trial is lost or repeated. The outputs (``trials.csv``, ``best.yaml``,
+``figures/``, ``summary.md``) are written from the storage at the end.
 
 Optuna is an optional dependency (``pip install 'drake_rbfn[tune]'``).
 """
