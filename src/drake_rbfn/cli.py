@@ -589,7 +589,8 @@ def make_parser() -> argparse.ArgumentParser:
     tun.add_argument("spec", help="tuning spec: a name (e.g. circle_ctc) or a YAML file")
     tun.add_argument("--out", type=Path, required=True,
                      help="output folder: study.db (the study), trials.csv, best.yaml, "
-                          "figures/, summary.md")
+                          "figures/, summary.md (a robust study: also conditions.csv, "
+                          "held_out.csv, held_out.md)")
     tun.add_argument("--trials", type=int, default=None,
                      help="the budget instead of the spec's (trials with an outcome, in all)")
     tun.add_argument("--duration", type=_positive_float, default=None,
