@@ -1208,19 +1208,21 @@ def summary_markdown(result: TuneResult) -> str:
     spec, base = setup.spec, setup.base
     metric = spec.objective.metric
     scale, unit = _scale(metric)
-    if setup.actuator_limits:
-        constraint = f"no torque above the actuators' limits (profile {base.profile})"
-    elif setup.torque_bound_Nm:
+    first = setup.runs[0]
+    if first.actuator_limits:
+        constraint = f"no torque above the actuators' limits (profile {first.base.profile})"
+    elif first.torque_bound_Nm:
         constraint = ("peak applied torque <= "
-                      + ", ".join(f"{b:.4g}" for b in setup.torque_bound_Nm) + " N m")
+                      + ", ".join(f"{b:.4g}" for b in first.torque_bound_Nm) + " N m")
     else:
         constraint = "none besides finishing the run"
     objective = metric
     if setup.robust:
         objective = describe(spec.aggregate, metric, len(setup.conditions))
-        constraint = "on every condition, " + (
-            "no torque above the actuators' limits under a profile, else the peak torque bound"
-            if any(c.actuator_limits for c in setup.conditions) else constraint)
+        if len({c.actuator_limits for c in setup.conditions}) > 1:
+            constraint = ("no torque above the actuators' limits under a profile, else the "
+                          "peak torque bound")
+        constraint = f"on every condition, {constraint}"
     lines = [
         f"# tune {spec.name}: {objective} ({spec.objective.direction})", "",
         f"Base {base.name}, {spec.trials} trials of {base.duration_s:g} s (metrics over "
