@@ -28,7 +28,10 @@ scenario (:func:`drake_rbfn.diagram.build_controller`) with ``controller.sample_
    ``Simulator`` advanced one period at a time (the same arithmetic, but its event scheduling
    adds its own cost to every step: measured slower).
 
-Each step is timed on two clocks: the wall clock (``time.perf_counter_ns``), what a
+The loop runs as the wire's controller process runs its own (``drake-rbfn control``): the
+objects made so far frozen out of the garbage collector's way and collection off
+(:func:`drake_rbfn.wire.realtime.no_collector_pauses`). Each step is timed on two clocks:
+the wall clock (``time.perf_counter_ns``), what a
 real-time deadline sees, and the thread's CPU time (``time.thread_time_ns``), which leaves out
 the time the thread was not running. On a shared machine the wall clock's tail is the other
 jobs' time slices (a step preempted waits milliseconds), not the controller; the CPU time's
@@ -62,7 +65,6 @@ state): the median step of the Diagram's structure alone, before any arithmetic.
 from __future__ import annotations
 
 import argparse
-import gc
 import json
 import os
 import platform
@@ -77,6 +79,7 @@ from drake_rbfn.controller import ControllerStepper
 from drake_rbfn.diagram import build_controller
 from drake_rbfn.scenario import load_scenario
 from drake_rbfn.simulate import simulate
+from drake_rbfn.wire.realtime import no_collector_pauses
 
 if str(Path(__file__).resolve().parent) not in sys.path:  # run as a script or loaded by path
     sys.path.insert(0, str(Path(__file__).resolve().parent))
@@ -179,16 +182,18 @@ def replay(recorded: dict, on_ready=None) -> dict:
     step = stepper.step
     DesiredMotion._tabulate = counted
     try:
-        gc.collect()  # a collection owed by the setup does not land in the loop
-        for k in range(steps):
-            before = len(batches)
-            cpu_start = cpu_clock()
-            start = clock()
-            tau = step(k * PERIOD_S, q_a[k], v_a[k])
-            wall[k] = clock() - start
-            cpu[k] = cpu_clock() - cpu_start
-            taus[k] = tau
-            tabulated[k] = len(batches) > before
+        # as the wire's controller process runs its loop (drake-rbfn control): the objects
+        # made so far frozen and the garbage collector off, so no collection lands in a step
+        with no_collector_pauses():
+            for k in range(steps):
+                before = len(batches)
+                cpu_start = cpu_clock()
+                start = clock()
+                tau = step(k * PERIOD_S, q_a[k], v_a[k])
+                wall[k] = clock() - start
+                cpu[k] = cpu_clock() - cpu_start
+                taus[k] = tau
+                tabulated[k] = len(batches) > before
     finally:
         DesiredMotion._tabulate = tabulate
     return {"wall": 1e-9 * wall, "cpu": 1e-9 * cpu, "tau": taus, "tabulated": tabulated}
