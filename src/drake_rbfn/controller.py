@@ -5,6 +5,8 @@ itself), so it can be built alone and driven from recorded or live measurements:
 
     measured_position --+--> [velocity_estimator]  (sensors.velocity: difference)
     measured_velocity --+
+      or measured_position --> state_observer (JointStateObserver) --> [delay_predictor]
+         (controller.estimator.kind: observer; it reads the torque command back)
     trajectory (q_d, v_d, vdot_d) --+--> [input_hold (SampleAndHold | ZeroOrderHold)]
         --> reference (SlidingReference | ComputedTorqueReference)
         --> NominalDynamics | SlotineLiController, RbfnBank, PdFeedback
@@ -33,6 +35,12 @@ then happens at a sample time, before that time's updates, where a hold outputs 
 input: the same values, bit for bit, without the holds' Python callbacks
 (``tests/test_sampled_loop.py``).
 
+With ``controller.estimator.kind: observer`` the velocity is the model-based observer's
+(:mod:`~drake_rbfn.systems.joint_observer`), from the measured positions and the torque
+command of each sample (the Adder's output, the value every hold latches at that sample time:
+the command actually sent); with ``predict_delay`` the position and the velocity the
+reference and the control law see are the :class:`DelayPredictor`'s, of the current time.
+
 Ports:
     measured_position (Na): rad.
     measured_velocity (Na): rad/s (absent with ``sensors.velocity: difference``).
@@ -56,6 +64,9 @@ from pydrake.systems.primitives import (
 )
 
 from .systems.computed_torque_reference import ComputedTorqueReference
+from .systems.delay_predictor import DelayPredictor
+from .systems.joint_model import MechanismAcceleration
+from .systems.joint_observer import JointStateObserver
 from .systems.nominal_dynamics import NominalDynamics
 from .systems.pd_feedback import PdFeedback
 from .systems.rbfn_bank import RbfnBank
@@ -75,7 +86,8 @@ class ControllerHandles:
     diagram: Diagram
     systems: dict  # name -> System (inside the controller Diagram)
     torque_parts: dict  # name -> output port of a block inside (tau_nominal, tau_rbfn, ...)
-    estimator: object | None  # the velocity estimator (sampled, velocity: difference)
+    # the velocity estimator (sampled, velocity: difference) or the JointStateObserver
+    estimator: object | None
     sample_period_s: float
 
     def set_initial_state(self, root_context, q_a0) -> None:
@@ -83,6 +95,9 @@ class ControllerHandles:
         if self.estimator is None:
             return
         context = self.estimator.GetMyMutableContextFromRoot(root_context)
+        if isinstance(self.estimator, JointStateObserver):
+            self.estimator.set_initial_state(context, q_a0)
+            return
         context.SetDiscreteState(np.concatenate([q_a0, np.zeros_like(q_a0)]))
 
 
@@ -120,7 +135,9 @@ def make_controller(
     builder.ExportInput(_fan_out(add, "measured_position", na), "measured_position")
     q_port = systems["measured_position"].get_output_port()
     estimator = None
-    if s.sensors.velocity == "difference":
+    if c.estimator.kind == "observer":
+        estimator, q_port, v_port = _state_observer(builder, add, s, nominal, q_port, T)
+    elif s.sensors.velocity == "difference":
         estimator = add("velocity_estimator", velocity_estimator(
             T, s.sensors.per_joint("velocity_filter_hz", na)))
         builder.Connect(q_port, estimator.get_input_port())
@@ -186,6 +203,8 @@ def make_controller(
     for k, port in enumerate(torque_parts.values()):
         builder.Connect(port, torque.get_input_port(k))
     out = torque.get_output_port()
+    if isinstance(estimator, JointStateObserver):  # the command of this sample, read back
+        builder.Connect(out, estimator.GetInputPort("tau"))
     if T > 0 and hold != "none":
         output_hold = add("output_hold", make_hold(na))
         builder.Connect(out, output_hold.get_input_port())
@@ -208,6 +227,24 @@ def _fan_out(add, name: str, size: int):
     """An identity gain named ``name`` whose input the Diagram exports (so the input can feed
     several blocks and be found by name); returns its input port."""
     return add(name, MatrixGain(np.eye(size))).get_input_port()
+
+
+def _state_observer(builder, add, s, nominal, q_port, T: float):
+    """The observer of ``controller.estimator`` on the measured positions (and, with
+    ``predict_delay``, the delay predictor after it): ``(observer, q_port, v_port)``, the
+    position and the velocity the controller acts on."""
+    e, na, d = s.controller.estimator, nominal.num_active, s.sensors.delay_samples
+    model = MechanismAcceleration(nominal)
+    observer = add("state_observer", JointStateObserver(
+        model, T, e.bandwidths(na), disturbance=e.disturbance, delay_samples=d,
+        torque_limit_Nm=s.actuators.limits(nominal)))
+    builder.Connect(q_port, observer.GetInputPort("q_measured"))
+    if not (e.predict_delay and d > 0):
+        return observer, q_port, observer.GetOutputPort("v")
+    predictor = add("delay_predictor", DelayPredictor(model, T, d, observer.order))
+    for name in ("estimate", "commands_in_flight"):
+        builder.Connect(observer.GetOutputPort(name), predictor.GetInputPort(name))
+    return observer, predictor.GetOutputPort("q"), predictor.GetOutputPort("v")
 
 
 def _velocity_filter(builder, add, port, cutoff_hz, T: float):

@@ -32,6 +32,7 @@ from .mechanisms.description import (
 )
 from .plants import PLANT_KINDS, ActuatorConfig, DisturbanceConfig, FrictionConfig
 from .station import SensorsConfig
+from .systems.joint_observer import EstimatorConfig
 from .systems.rbfn_bank import RbfnConfig
 from .systems.slotine_li import SlotineLiConfig
 
@@ -117,6 +118,9 @@ class ControllerConfig:
     # period (forward Euler of the same law; controller.py). On the SAP plant a multiple of
     # plant.time_step_s
     sample_period_s: float = 0.0
+    # the velocity estimate (and delay prediction) of a sampled controller; default the
+    # filtered difference (systems/joint_observer.py, docs/hardware.md)
+    estimator: EstimatorConfig = field(default_factory=EstimatorConfig)
     rbfn: RbfnConfig = field(default_factory=RbfnConfig)
     slotine_li: SlotineLiConfig = field(default_factory=SlotineLiConfig)  # kind slotine_li
 
@@ -521,5 +525,6 @@ def validate_scenario(s: Scenario, mechanism: MechanismDescription | None = None
                 f"plant's step plant.time_step_s = {p.time_step_s:g} s"
             )
     s.sensors.validate(na, T)
+    c.estimator.validate(na, T, s.sensors.velocity)
     _positive(s.simulator.accuracy, "simulator.accuracy")
     _positive(s.simulator.max_step_size, "simulator.max_step_size")

@@ -8,6 +8,7 @@ RBFN analysis, the plants' PD demo, parameter sweeps and gain tuning.
 * :mod:`.sweep` - parameter sweeps on processes or Dask (``drake-rbfn sweep``);
 * :mod:`.tune` - equal-budget gain tuning on Optuna, its trials on the sweep's executors
   (``drake-rbfn tune``);
+* :mod:`.estimation` - the velocity estimators side by side on one closed-loop run;
 * :mod:`.mechanism_check` - a scenario's short run on both plants for ``drake-rbfn mechanism
   check --scenario``.
 

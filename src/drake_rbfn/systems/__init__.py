@@ -10,8 +10,11 @@ from a scenario; ``diagram.py`` wires them.
 * :mod:`.slotine_li` - ``SlotineLiController``, the adaptive model torque ``Y_a theta_hat``;
 * :mod:`.pd_feedback` - ``PdFeedback``, ``-K r``;
 * :mod:`.reduced_plant` - ``ReducedPlant``, the closed-chain dynamics in (q_a, v_a);
+* :mod:`.joint_observer` - ``JointStateObserver``, joint velocities (and a lumped disturbance)
+  from the encoder and the commands, with ``EstimatorConfig``;
+* :mod:`.delay_predictor` - ``DelayPredictor``, the state of now over a known delay;
 * :mod:`.joint_friction`, :mod:`.disturbance` - ``JointFriction``, ``StepDisturbance``;
-* :mod:`.linear_map`, :mod:`.model_workspace` - helpers of the systems above.
+* :mod:`.linear_map`, :mod:`.model_workspace`, :mod:`.joint_model` - helpers of the systems above.
 
 May import: :mod:`drake_rbfn.mechanisms` (never the pipeline, :mod:`drake_rbfn.viz` or
 :mod:`drake_rbfn.studies`).
