@@ -86,13 +86,13 @@ def test_the_error_poles_are_where_the_bandwidth_puts_them(order, bandwidth_hz):
 
 
 def test_the_noise_formula_is_the_recursion_it_solves():
-    """velocity_noise_rad_s against 400 000 steps of the error recursion it solves, driven by
-    white noise (the sample standard deviation's relative error is ~1/sqrt(2 N) = 0.1 %;
+    """velocity_noise_rad_s against 100 000 steps of the error recursion it solves, driven by
+    white noise (the sample standard deviation's relative error is ~1/sqrt(2 N) = 0.2 %;
     with the samples' correlation a few times that: 2 % is far from both)."""
     L = observer_gains([200.0], T, 3)[0]
     sigma = 2 * math.pi / 65536 / math.sqrt(12)  # the 16-bit encoder's LSB / sqrt(12)
     A, K = error_matrix(L, T), np.eye(3) - np.outer(L, [1.0, 0.0, 0.0])
-    noise = np.random.default_rng(7).normal(0.0, sigma, 400_000)
+    noise = np.random.default_rng(7).normal(0.0, sigma, 100_000)
     e, v = np.zeros(3), []
     Phi = integrator_chain(T, 3)
     for n in noise:

@@ -25,6 +25,15 @@ that bandwidth costs in noise is :func:`velocity_noise_rad_s` (the steady-state 
 deviation of the velocity estimate for white position noise, e.g. an encoder's
 ``LSB / sqrt(12)``).
 
+Chosen by measurement (docs/hardware.md, "State estimation and delay compensation"): the
+disturbance state is needed (without it the viscous friction the model does not know puts
+the velocity off by ~0.2 rad/s); the nonlinear model and the model linearised at rest
+(:class:`~drake_rbfn.systems.joint_model.LinearAcceleration`) estimate alike on the shipped
+paths (Ma nearly constant there) and the nonlinear one is kept, since it needs no
+linearisation point. The default 200 Hz is 2.6 x the sliding loops' crossover (480 rad/s);
+on the 16-bit encoder it costs 35 mrad/s of noise (100 Hz: 16 mrad/s), which is what the
+loop sees when the motion is slow.
+
 Delay: the measurement of ``t_k`` is the position of ``t_(k-d)`` (``delay_samples = d``, a
 delay the controller knows). The observer pairs it with the command of that time, so its
 estimate is the state of ``t_(k-d)``; it keeps the ``d`` commands sent since (the commands in
