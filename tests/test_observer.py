@@ -335,6 +335,8 @@ SAMPLED = ("controller: {{sample_period_s: 0.001, estimator: {estimator}}}\n"
      r"expected sensors.velocity: difference$"),
     (SAMPLED.format(estimator="{predict_delay: true}", velocity="difference"),
      r"predict_delay = true needs the model: set controller.estimator.kind: observer$"),
+    (SAMPLED.format(estimator="{bandwidth_hz: [50.0]}", velocity="difference"),
+     r"^controller.estimator.bandwidth_hz = \[50.0\] but kind = 'difference' does not use it"),
     (SAMPLED.format(estimator="{kind: observer, gain: 3}", velocity="difference"), r"gain"),
 ])
 def test_bad_estimator_settings_are_one_line_errors(text, message):

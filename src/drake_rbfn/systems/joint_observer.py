@@ -101,6 +101,13 @@ class EstimatorConfig:
             if self.predict_delay:
                 raise ValueError("controller.estimator.predict_delay = true needs the model: "
                                  "set controller.estimator.kind: observer")
+            default = EstimatorConfig()
+            for name in ("bandwidth_hz", "disturbance"):  # the observer's: silently unused
+                if getattr(self, name) != getattr(default, name):
+                    raise ValueError(
+                        f"controller.estimator.{name} = {getattr(self, name)!r} but kind = "
+                        "'difference' does not use it: set controller.estimator.kind: observer "
+                        "or remove it")
             return
         self.bandwidths(num_active)
         if not sample_period_s > 0:
