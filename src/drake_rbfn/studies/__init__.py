@@ -9,6 +9,7 @@ RBFN analysis, the plants' PD demo, parameter sweeps and gain tuning.
 * :mod:`.tune` - equal-budget gain tuning on Optuna, its trials on the sweep's executors
   (``drake-rbfn tune``);
 * :mod:`.robust` - a tuning spec's conditions, their aggregate and its held-out points;
+* :mod:`.estimation` - the velocity estimators side by side on one closed-loop run;
 * :mod:`.mechanism_check` - a scenario's short run on both plants for ``drake-rbfn mechanism
   check --scenario``.
 
