@@ -23,7 +23,11 @@ from pydrake.multibody.tree import JacobianWrtVariable
 
 from drake_rbfn import load_mechanism
 from drake_rbfn.mechanisms import compiled
-from drake_rbfn.mechanisms.regressor import ActiveJointRegressor, BodyRegressor
+from drake_rbfn.mechanisms.regressor import (
+    ActiveJointRegressor,
+    BodyRegressor,
+    RegressorColumns,
+)
 from drake_rbfn.mechanisms.urdf import inertial_parameters, raw_inertial_parameters
 from test_foreign_robots import three_loop, tiny_fivebar
 
@@ -216,12 +220,13 @@ def test_closed_chain_terms_against_the_drake_path(name, foreign):
 
 @pytest.mark.parametrize("name", ["three_rrr", "delta", "three_loop"])
 def test_slotine_li_regressor_on_the_compiled_model(name, foreign):
-    """Y_a theta = Ma vdot_r + Ca v_r + Ga with the route's own parameters, and the same Y_a
-    as the route's own evaluation."""
+    """Y_a theta = Ma vdot_r + Ca v_r + Ga with the route's own parameters, the same Y_a as
+    the route's own evaluation, the friction and bias columns included."""
     mech = _mechanism(name, foreign)
-    fast = ActiveJointRegressor(mech.dynamics, log=None)
+    columns = RegressorColumns(friction=True, friction_sign_width_rad_s=0.02, bias=True)
+    fast = ActiveJointRegressor(mech.dynamics, columns, log=None)
     assert fast.compiled is not None
-    slow = ActiveJointRegressor(mech.dynamics, method=fast.method, log=None)
+    slow = ActiveJointRegressor(mech.dynamics, columns, method=fast.method, log=None)
     slow.compiled = None  # the route's own evaluation, through MultibodyPlant
     theta = fast.theta_of(mech)
     rng = np.random.default_rng(3)
@@ -229,7 +234,9 @@ def test_slotine_li_regressor_on_the_compiled_model(name, foreign):
         v_a, v_r, vdot_r = rng.normal(size=(3, mech.num_active))
         Y = fast(q_a, v_a, v_r, vdot_r)
         _close(Y, slow(q_a, v_a, v_r, vdot_r), rtol=1e-10)
-        _close(Y @ theta, mech.dynamics.inverse_dynamics(q_a, v_a, vdot_r, v_r))
+        k = fast.num_inertial  # the friction and bias columns: their parameters set to 0
+        _close(Y[:, :k] @ theta[:k], mech.dynamics.inverse_dynamics(q_a, v_a, vdot_r, v_r))
+        np.testing.assert_array_equal(Y[:, k:], slow._extra_columns(v_a)[:, k:])
 
 
 @pytest.mark.parametrize("name", ["three_rrr", "delta", "fivebar_vertical", "three_loop"])

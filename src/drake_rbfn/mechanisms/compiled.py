@@ -1023,6 +1023,45 @@ def chain_regressor(parent, kind, axis, place_R, place_p, coordinate, ancestors,
     return _tm(psi, Y), status, norm, measure
 
 
+@_jit
+def slotine_li_regressor(parent, kind, axis, place_R, place_p, coordinate, ancestors,
+                         body_link, body_R, body_p, closures, active, passive, q_a, v_a, v_r,
+                         vdot_r, gravity, nb, R, eps, friction, bias, state_q, state_psi,
+                         eigenvectors, tol, max_iterations, max_active_step):
+    """Slotine-Li's ``Y_a`` (na x p) in one call: the closed chain's raw regressor mapped
+    onto the route's parameters (``Psi^T Y_raw R``), then the optional columns per joint i:
+    Coulomb ``tanh(v_i / eps)`` and viscous ``v_i`` (``friction``), a constant 1 (``bias``).
+    Returns (Y, status, |H|, type II measure); the state as in :func:`chain_step`."""
+    tree = (parent, kind, axis, place_R, place_p, coordinate, ancestors, body_link, body_R,
+            body_p)
+    na = active.shape[0]
+    p_inertial = R.shape[1]
+    p = p_inertial + (2 * na if friction else 0) + (na if bias else 0)
+    Y = np.zeros((na, p))
+    status, norm, measure, X, _ = _close(tree, closures, active, passive, q_a, state_q,
+                                         state_psi, eigenvectors, tol, max_iterations,
+                                         max_active_step)
+    if status != 0:
+        return Y, status, norm, measure
+    q, psi = state_q, state_psi
+    psid = _psi_dot(tree, closures, passive, q, psi, X, v_a)
+    a_o = _mv(psi, vdot_r) + _mv(psid, v_r)
+    nv = q.shape[0]
+    Y_raw = _generalized_forces(tree, q, _mv(psi, v_a), a_o, _mv(psi, v_r), gravity,
+                                np.zeros((0, 10)), nv, nb)
+    Y[:, :p_inertial] = _mm(_tm(psi, Y_raw), R)
+    k = p_inertial
+    if friction:
+        for i in range(na):
+            Y[i, k + i] = math.tanh(v_a[i] / eps)
+            Y[i, k + na + i] = v_a[i]
+        k += 2 * na
+    if bias:
+        for i in range(na):
+            Y[i, k + i] = 1.0
+    return Y, status, norm, measure
+
+
 # ---------------------------------------------------------------------------- task space
 @_jit
 def _task(tree, kin, task, R_TW, p_WT, coords, nv, with_rate):
@@ -1349,6 +1388,21 @@ class CompiledChain:
                            self._coords, self.active, self.passive, _vector(q_start),
                            _vector(x_start), X, Xd, Xdd, self._newton[0], self._newton[1],
                            self.max_task_step)
+
+    def slotine_li_regressor(self, q_a, v_a, v_r, vdot_r, R, columns, state: ChainState):
+        """Slotine-Li's ``Y_a`` with the raw regressor mapped by ``R`` (10 nb x p) and the
+        optional columns of ``columns`` (a :class:`~drake_rbfn.mechanisms.regressor.
+        RegressorColumns`): :func:`slotine_li_regressor`."""
+        args = (_vector(q_a), _vector(v_a), _vector(v_r), _vector(vdot_r), self.gravity,
+                self.num_bodies, R, float(columns.friction_sign_width_rad_s),
+                bool(columns.friction), bool(columns.bias))
+
+        def call():
+            return slotine_li_regressor(*self._T, self._closures, self.active, self.passive,
+                                        *args, state.q, state.psi, state.eigenvectors,
+                                        *self._newton)
+
+        return self._run(args[0], state, call)[0]
 
     def mass_matrix(self, q_a, pi, state: ChainState | None = None):
         """Ma (na x na) with raw parameters ``pi``."""

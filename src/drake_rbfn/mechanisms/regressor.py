@@ -966,7 +966,7 @@ class ActiveJointRegressor:
             R = cached[1] if cached is not None else None
             if R is None or R.shape != (10 * chain.num_bodies, self.num_inertial):
                 R = raw_to_lumped(self.open_chain, chain, self.shape)
-            self._raw_to_lumped = R
+            self._raw_to_lumped = None if R is None else np.ascontiguousarray(R, dtype=float)
             if R is not None:
                 self.compiled = chain
         if cache and (cached is None or (cached[1] is None and self._raw_to_lumped is not None)):
@@ -1007,12 +1007,10 @@ class ActiveJointRegressor:
         ``ws``: the dynamics workspace to evaluate in (default: the dynamics' own).
         """
         ws = ws or self.dynamics.default_workspace
-        if self.compiled is not None:
-            Y = self._extra_columns(np.asarray(v_a, dtype=float))
-            Y_raw = self.compiled.raw_chain_regressor(
-                q_a, v_a, v_r, vdot_r, self.dynamics.compiled_chain_state(ws))
-            Y[:, : self.num_inertial] = Y_raw @ self._raw_to_lumped
-            return Y
+        if self.compiled is not None:  # one compiled call, the optional columns in it
+            return self.compiled.slotine_li_regressor(
+                q_a, v_a, v_r, vdot_r, self._raw_to_lumped, self.columns,
+                self.dynamics.compiled_chain_state(ws))
         psi, q_O, v_O, psi_dot, Y = self._state_terms(q_a, v_a, ws)
         v_r = np.asarray(v_r, dtype=float)
         a_O = psi @ np.asarray(vdot_r, dtype=float)
@@ -1051,12 +1049,13 @@ class ActiveJointRegressor:
         """Y (Na x p) with the friction and bias columns filled, the inertial ones zero."""
         Y = np.zeros((self.num_active, self.num_parameters))
         na, k = self.num_active, self.num_inertial
+        rows = np.arange(na)
         if self.columns.friction:
-            Y[:, k : k + na] = np.diag(np.tanh(v_a / self._eps))
-            Y[:, k + na : k + 2 * na] = np.diag(v_a)
+            Y[rows, k + rows] = np.tanh(v_a / self._eps)
+            Y[rows, k + na + rows] = v_a
             k += 2 * na
         if self.columns.bias:
-            Y[:, k : k + na] = np.eye(na)
+            Y[rows, k + rows] = 1.0
         return Y
 
     def theta_of(
