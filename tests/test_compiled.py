@@ -236,7 +236,7 @@ def test_slotine_li_regressor_on_the_compiled_model(name, foreign):
         _close(Y, slow(q_a, v_a, v_r, vdot_r), rtol=1e-10)
         k = fast.num_inertial  # the friction and bias columns: their parameters set to 0
         _close(Y[:, :k] @ theta[:k], mech.dynamics.inverse_dynamics(q_a, v_a, vdot_r, v_r))
-        np.testing.assert_array_equal(Y[:, k:], slow._extra_columns(v_a)[:, k:])
+        np.testing.assert_allclose(Y[:, k:], slow._extra_columns(v_a)[:, k:], rtol=1e-15)  # tanh
 
 
 @pytest.mark.parametrize("name", ["three_rrr", "delta", "fivebar_vertical", "three_loop"])
