@@ -156,3 +156,22 @@ def test_every_per_joint_field_takes_one_value_for_all_joints(tmp_path):
     assert s.actuators.bandwidths(2).tolist() == [500.0, 500.0]
     assert s.sensors.per_joint("position_noise_rad", 2).tolist() == [1e-4, 1e-4]
     assert s.sensors.per_joint("velocity_filter_hz", 2).tolist() == [50.0, 50.0]
+
+
+def test_a_profile_builds_on_another(tmp_path):
+    """hardware_observer is the hardware profile (its loop: rate, delay, encoders, drives,
+    plant step) with the observer and the delay predictor, nothing else; a profile that
+    builds on itself is a one-line error."""
+    from drake_rbfn.scenario import scenario_to_yaml
+
+    base = load_scenario("circle_slotine_li", profile="hardware")
+    observed = load_scenario("circle_slotine_li", profile="hardware_observer")
+    assert observed.profile == "hardware_observer"
+    assert observed.controller.estimator.kind == "observer"
+    assert observed.controller.estimator.predict_delay
+    observed.profile, observed.controller.estimator = base.profile, base.controller.estimator
+    assert scenario_to_yaml(observed) == scenario_to_yaml(base)
+    loop = tmp_path / "loop.yaml"
+    loop.write_text(f"profile: {loop}\ncontroller: {{sample_period_s: 0.001}}\n")
+    with pytest.raises(ValueError, match=r"^profile '.*loop.yaml' builds on itself"):
+        load_scenario("circle_ctc", profile=loop)

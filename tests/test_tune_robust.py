@@ -411,8 +411,8 @@ def test_the_robust_specs_share_budget_conditions_and_held_out_set():
         assert spec.parameters == ideal.parameters  # the equal-budget spaces
         assert (spec.objective, spec.constraints) == (ideal.objective, ideal.constraints)
         assert (spec.trials, spec.seed, spec.batch_size, spec.startup_trials) == (64, 0, 2, 10)
-        assert (spec.profile, spec.duration_s, spec.metric_window_start_s) == ("hardware", 3.0,
-                                                                               0.5)
+        assert (spec.profile, spec.duration_s, spec.metric_window_start_s) == (
+            "hardware_observer", 3.0, 0.5)
         assert (spec.conditions, spec.aggregate, spec.held_out) == (
             first.conditions, first.aggregate, first.held_out), name
     assert len(first.conditions) == 5 and len(first.held_out) >= 12

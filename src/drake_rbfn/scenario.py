@@ -227,16 +227,25 @@ def profile_dir() -> Path:
     return scenario_dir() / "profiles"
 
 
-def apply_profile(scenario: Scenario, profile: str | Path) -> Scenario:
+def apply_profile(scenario: Scenario, profile: str | Path, _seen: tuple = ()) -> Scenario:
     """``scenario`` with the profile's fields set (the rest kept): a partial scenario YAML,
     ``scenarios/profiles/NAME.yaml`` or a path, loaded onto it as defaults (pydrake's
-    ``yaml_load_typed(defaults=...)``, the pattern of Drake's hardware_sim). The result
-    records the profile's name in ``profile``."""
+    ``yaml_load_typed(defaults=...)``, the pattern of Drake's hardware_sim). A profile may
+    build on another: its own ``profile: NAME`` is applied first. The result records the
+    profile's name in ``profile``."""
     name = str(profile)
     path = Path(name) if Path(name).suffix else profile_dir() / f"{name}.yaml"
     if not path.exists():
         names = ", ".join(sorted(p.stem for p in profile_dir().glob("*.yaml")))
         raise ValueError(f"profile {name!r} not found: expected a YAML path or one of {names}")
+    if path.resolve() in _seen:
+        raise ValueError(f"profile {name!r} builds on itself (through {[p.stem for p in _seen]})")
+    try:
+        data = yaml.safe_load(path.read_text())
+    except yaml.YAMLError as error:
+        raise ValueError(f"{path}: {yaml_syntax(error)}") from None
+    if isinstance(data, dict) and data.get("profile"):  # the profile it builds on, first
+        scenario = apply_profile(scenario, data["profile"], (*_seen, path.resolve()))
     try:
         loaded = load_typed(Scenario, path=path, root="a profile",
                             defaults=scenario_from_yaml(scenario_to_yaml(scenario),

@@ -26,7 +26,7 @@ constraints:
   # measured with simulate(load_scenario("linear_ctc")) (SAP, 1 ms, 8 s): metrics
   # peak_applied_torque_Nm, rounded down. Under a profile: the actuators' limits instead.
   peak_applied_torque_Nm: [1.511, 2.383]
-profile: hardware                # the study's: every condition and held-out point's
+profile: hardware_observer       # the study's: every condition and held-out point's
 duration_s: 3.0                  # s per run (the circle 1.5 laps, the line its first 3 s)
 metric_window_start_s: 0.5       # s, metrics over [0.5 s, 3 s]
 trials: 64                       # the same budget for every controller
@@ -35,10 +35,11 @@ seed: 0
 startup_trials: 10
 divergence: {max_ee_error_m: 0.05, check_period_s: 0.1}  # as the sweeps
 # Every trial runs on the five conditions: the hardware profile (1 kHz, one sample of delay,
-# 16-bit encoders, filtered difference velocity, 25 N m limits, 1 kHz current loops; SAP at
-# 0.25 ms) and one step harsher on each factor the held-out set varies. The objective is the
-# mean of the RMS error norm over them; under the profile the constraint is the actuators'
-# limits (no commanded torque above 25 N m) on every condition.
+# 16-bit encoders, 25 N m limits, 1 kHz current loops; SAP at 0.25 ms) with the controller's
+# observer and delay predictor (hardware_observer), and one step harsher on each factor the
+# held-out set varies. The objective is the mean of the RMS error norm over them; under the
+# profile the constraint is the actuators' limits (no commanded torque above 25 N m) on every
+# condition.
 conditions:
   - {label: profile}
   - {label: delay 2, overrides: {sensors.delay_samples: 2}}           # samples
