@@ -374,3 +374,13 @@ def test_the_stepper_drives_the_observer_as_the_loop_does():
     stepper = ControllerStepper(build_controller(s), run.q_a[0])
     tau = np.array([stepper.step(t, q) for t, q in zip(run.t, run.q_a, strict=True)])
     np.testing.assert_allclose(tau, run.tau, rtol=0, atol=1e-12)
+
+
+def test_the_loop_margins_are_not_guessed_for_the_observer():
+    """The sampled loop's model has no observer: an observer run says so in one line and its
+    metrics record no margins, instead of the filtered difference's (which it does not run)."""
+    s = load_scenario("circle_ctc", profile="hardware_observer")
+    s.duration_s, s.metric_window_start_s = 0.02, 0.0
+    with pytest.warns(UserWarning, match="loop margins not computed: .* not the state observer"):
+        result = simulate(s)
+    assert result.loop_margins == {"modelled": False, "reason": result.loop_margins["reason"]}

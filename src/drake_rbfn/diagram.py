@@ -298,7 +298,12 @@ def build_diagram(scenario: Scenario, *, meshcat=None) -> DiagramHandles:
     controller = make_controller(s, nominal_model, path, grid_period_s=grid,
                                  hold=loop_hold(s))
     margins = None
-    if c.sample_period_s > 0:  # the sampled loop's margins, a warning when they are low
+    if c.sample_period_s > 0 and c.estimator.kind == "observer":
+        # the loop model knows the filtered difference and a velocity sensor, not the
+        # model-based observer: no margins rather than the wrong ones
+        margins = {"modelled": False, "reason": OBSERVER_NOT_MODELLED}
+        warnings.warn(OBSERVER_NOT_MODELLED, UserWarning, stacklevel=2)
+    elif c.sample_period_s > 0:  # the sampled loop's margins, a warning when they are low
         report = loop_margins(s, nominal_model, path,
                               adaptive=controller.systems.get("slotine_li"))
         loop_design.warn_if_low(report)
@@ -378,6 +383,11 @@ def design_for_loop(scenario: Scenario, *, phase_margin_deg: float | None = None
         s = designed_gains(s, nominal, points, path=path)
     samples = loop_design.path_samples(nominal, path, s.duration_s, s.initial_point_m)
     return loop_design.design(s, nominal, samples, phase_margin_deg=pm, gain_margin_db=gm)
+
+
+OBSERVER_NOT_MODELLED = (
+    "loop margins not computed: the sampled loop's model has the filtered difference and a "
+    "velocity sensor, not the state observer (controller.estimator.kind: observer)")
 
 
 def loop_margins(scenario: Scenario, nominal, path, *, adaptive=None
