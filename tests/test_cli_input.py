@@ -266,7 +266,7 @@ BAD_INPUTS = [
     ({}, ["simulate", "circle_fulll"],
      r"scenario 'circle_fulll' not found: expected a YAML path or one of .*circle_full.*$"),
     ({}, ["simulate", "circle_ctc", "--profile", "hardwar"],
-     r"profile 'hardwar' not found: expected a YAML path or one of hardware$"),
+     r"profile 'hardwar' not found: expected a YAML path or one of hardware, hardware_observer$"),
     ({"fast.yaml": "actuators: {torque_limt_Nm: 5}\n"},
      ["simulate", "circle_ctc", "--profile", "fast.yaml"],
      r"fast\.yaml: actuators\.torque_limt_Nm is not a key of actuators \(expected "
